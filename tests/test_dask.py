@@ -117,7 +117,7 @@ def real_cluster(tmp_path):
             client.wait_for_workers(1, timeout=120)
             preloaded = client.run(eval, "'pikupiku_usd.dask_preload' in __import__('sys').modules")
             # compiled signatures of the sampler kernels loaded in the worker (numba dispatchers)
-            kernels = client.run(eval, "sum(len(f.signatures) for f in vars(__import__('pikupiku_usd._sampler_kernel', "
+            kernels = client.run(eval, "sum(len(f.signatures) for f in vars(__import__('pikupiku_usd.sampler._kernel', "
                                        "fromlist=['_'])).values() if type(f).__name__ == 'CPUDispatcher')")
         finally:
             client.close()

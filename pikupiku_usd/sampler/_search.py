@@ -2,7 +2,7 @@
 
 This is the one description of how :func:`pikupiku_usd.sampler.detail` finds the
 patches an exhaustive search would choose; the synthesis loops that call it, once
-per choice, are in :mod:`pikupiku_usd._sampler_kernel`. The references are
+per choice, are in :mod:`pikupiku_usd.sampler._kernel`. The references are
 concatenated into one array ``ref``; patch ``q`` is ``ref[q : q + N]`` and
 ``valid[q]`` says it does not cross into the next reference, so index order is the
 contract's ``(r, p)`` order. Lively mode's rules leave some patches out of a step

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from pikupiku_usd._sampler_plan import Plan
+from pikupiku_usd.sampler._plan import Plan
 
 
 def run(plan: Plan) -> np.ndarray:

@@ -3,7 +3,7 @@
 Each mode's whole loop over a channel's frames runs in one numba function that
 releases the GIL, so :func:`pikupiku_usd.sampler.detail_many` can run channels on
 several threads; every choice is one call of the exact search of
-:mod:`pikupiku_usd._sampler_search` (described there). :func:`run` builds the
+:mod:`pikupiku_usd.sampler._search` (described there). :func:`run` builds the
 kernels' inputs from a plan and runs the plan's mode.
 
 Lively mode with ``k > 1`` draws ``rng.integers(k_eff)`` at every frame, and
@@ -20,8 +20,8 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from pikupiku_usd._sampler_plan import Plan, lively_step_weights
-from pikupiku_usd._sampler_search import (
+from pikupiku_usd.sampler._plan import Plan, lively_step_weights
+from pikupiku_usd.sampler._search import (
     BAND_SHARE,
     Envelopes,
     Rule,
@@ -134,7 +134,7 @@ def paper(ref, valid, blocked, terms, env, rule, draws, k, scratch):
 def lively(ref, valid, blocked, terms, env, centres, guard, band, k, rng, draw, scratch):
     """Lively mode's steps (ALGORITHM.md, "Lively mode") over one channel; returns ``s``.
 
-    Terms kinds are the rows of :func:`pikupiku_usd._sampler_plan.lively_step_weights`.
+    Terms kinds are the rows of :func:`pikupiku_usd.sampler._plan.lively_step_weights`.
     ``band`` is inf when off, ``guard`` 0 when off. With ``draw`` (k > 1), each step
     picks rank ``rng.integers(k_eff)`` among its k nearest; else the nearest.
     """

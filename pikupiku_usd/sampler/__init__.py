@@ -18,11 +18,11 @@ the window around it.
 Two implementations of the same contract live here:
 
 * :func:`detail_brute_force`: plain NumPy, an exhaustive search over all patches
-  at every choice (:mod:`pikupiku_usd._sampler_brute`). It is the reference and the
+  at every choice (:mod:`pikupiku_usd.sampler._brute`). It is the reference and the
   test oracle.
 * :func:`detail` (the default): a compiled exact search with pruning that returns
   bit-for-bit the same frames; how it prunes, and why that is exact, is described
-  once, in :mod:`pikupiku_usd._sampler_search`.
+  once, in :mod:`pikupiku_usd.sampler._search`.
 
 Random choice among the k nearest (``k > 1``), one exact rule shared by both:
 every choice (paper: start, each scan frame in order, finish; lively: each frame in
@@ -43,8 +43,8 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from pikupiku_usd import _sampler_brute
-from pikupiku_usd._sampler_plan import Plan, gaussian_falloff, is_integer, plan as _plan, range_scale
+from pikupiku_usd.sampler import _brute
+from pikupiku_usd.sampler._plan import Plan, gaussian_falloff, is_integer, plan as _plan, range_scale
 from pikupiku_usd.errors import PikupikuWarning, SamplerError
 from pikupiku_usd.options import DEFAULTS, SamplerOptions
 
@@ -83,9 +83,9 @@ def _emit(plan: Plan) -> None:
 
 def _run_fast(plan: Plan) -> np.ndarray:
     # Imported here so that importing the package does not import numba (~0.3 s).
-    from pikupiku_usd import _sampler_kernel
+    from pikupiku_usd.sampler import _kernel
 
-    return _sampler_kernel.run(plan)
+    return _kernel.run(plan)
 
 
 def _compile() -> None:
@@ -101,9 +101,9 @@ def kernels_cached() -> bool:
     a stale entry (another numba version or CPU) still compiles, silently, but a
     fresh install or a cleared cache is told apart. Imports numba (about 0.3 s).
     """
-    from pikupiku_usd import _sampler_kernel, _sampler_search
+    from pikupiku_usd.sampler import _kernel, _search
 
-    for module in (_sampler_kernel, _sampler_search):
+    for module in (_kernel, _search):
         for function in vars(module).values():
             cache = getattr(function, "_cache", None)
             index = getattr(getattr(cache, "_cache_file", None), "_index_path", None)
@@ -208,7 +208,7 @@ def _entry_point(run: Callable, name: str) -> Callable[..., np.ndarray]:
 
 
 detail = _entry_point(_run_fast, "detail")
-detail_brute_force = _entry_point(_sampler_brute.run, "detail_brute_force")
+detail_brute_force = _entry_point(_brute.run, "detail_brute_force")
 
 detail.__doc__ = (
     """Detail one channel: the sampler of ALGORITHM.md, with a fast exact search.
