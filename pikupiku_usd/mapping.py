@@ -28,7 +28,7 @@ import numpy as np
 
 from . import _safe_yaml, options as opts
 from .errors import MappingError, PikupikuWarning
-from .options import SamplerOptions
+from .options import ChannelPolicy, SamplerOptions
 
 SCHEMA_RESOURCE = "schemas/facs_map.schema.json"
 
@@ -111,9 +111,13 @@ class ChannelPlan:
     channel: str
     action_unit: str | None
     options: SamplerOptions
-    strength: float
+    policy: ChannelPolicy
     #: the map key that matched the channel (it may differ in spelling)
     map_key: str
+
+    @property
+    def strength(self) -> float:
+        return self.policy.strength
 
     def reference_names(self) -> tuple[str, ...]:
         """Names of reference curves this channel may draw on: its AU and itself."""
@@ -140,7 +144,7 @@ class FacsMap:
     channels : Mapping[str, ChannelEntry or None]
         Map keys as written; None means "listed on purpose, left untouched".
     defaults : Mapping[str, Any]
-        The ``defaults:`` options (names as in :class:`SamplerOptions`, plus ``strength``).
+        The ``defaults:`` options (names as in :data:`pikupiku_usd.options.OPTION_NAMES`).
     references : tuple of ReferenceSpec
         Reference files, already resolved relative to the YAML file.
     unmapped : {"keep", "error"}
@@ -218,18 +222,10 @@ class FacsMap:
             if entry is None:
                 untouched.append((channel, "null in map"))
                 continue
-            overrides = dict(entry.overrides)
-            strength = float(overrides.pop("strength", self.defaults.get("strength", opts.DEFAULT_STRENGTH)))
-            options = opts.layered(self.defaults, given, overrides)
+            options, policy = opts.layered(self.defaults, given, entry.overrides)
             self._check_mode(options, key)
             detailed.append(
-                ChannelPlan(
-                    channel=channel,
-                    action_unit=entry.action_unit,
-                    options=options,
-                    strength=strength,
-                    map_key=key,
-                )
+                ChannelPlan(channel=channel, action_unit=entry.action_unit, options=options, policy=policy, map_key=key)
             )
         return MapPlan(detailed=tuple(detailed), untouched=tuple(untouched))
 

@@ -1,11 +1,13 @@
-"""Sampler options, defined once.
+"""Per-channel options, defined once.
 
-:class:`SamplerOptions` is the only place that names the sampler's options and gives
-their defaults. The sampler's keyword defaults, the CLI's flags and help, the map
-table's ``defaults:`` and per-channel entries, the provenance and the report all take
-the names, defaults and descriptions from its fields. Options are layered over the
-fields (package defaults, the map's ``defaults:``, the command line, the channel's own
-entry: later wins) by :func:`layered`.
+Two frozen dataclasses name every option a channel can be given, with its default and
+its one-line description: :class:`SamplerOptions`, the keyword arguments of the pure
+sampler (:mod:`pikupiku_usd.sampler`), and :class:`ChannelPolicy`, what the pipeline
+decides around it (how strongly the result is blended in). The sampler's keyword
+defaults, the CLI's flags and help, the map table's ``defaults:`` and per-channel
+entries, the provenance and the report all take the names, defaults and descriptions
+from their fields. Options are layered (package defaults, the map's ``defaults:``, the
+command line, the channel's own entry: later wins) by :func:`layered`.
 """
 
 from __future__ import annotations
@@ -26,8 +28,6 @@ RANGE_BY_MODE = {"lively": "match", "paper": "reference"}
 #: Options that only lively mode has; giving one with ``mode: paper`` is an error.
 LIVELY_ONLY = ("guard", "band")
 
-#: Blend of the result: 1 is the sampler's output, 0 the blocked curve.
-DEFAULT_STRENGTH = 1.0
 #: Base random seed of a run; per-channel seeds are derived from it and the channel's name.
 DEFAULT_SEED = 0
 
@@ -76,16 +76,33 @@ class SamplerOptions:
         )
 
 
+@dataclass(frozen=True, kw_only=True)
+class ChannelPolicy:
+    """What the pipeline decides for one channel around the sampler's output."""
+
+    strength: float = _option(1.0, "blend of the result: 1 the detailed curve, 0 the blocked curve")
+
+    def as_kwargs(self) -> dict[str, Any]:
+        """The fields by name."""
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+
+
+_FIELDS = (*dataclasses.fields(SamplerOptions), *dataclasses.fields(ChannelPolicy))
 #: The options a map entry, the map's ``defaults:`` and the CLI may set, in field order.
-OPTION_NAMES: tuple[str, ...] = tuple(f.name for f in dataclasses.fields(SamplerOptions) if f.name != "seed")
+OPTION_NAMES: tuple[str, ...] = tuple(f.name for f in _FIELDS if f.name != "seed")
+#: Those of :class:`SamplerOptions` and those of :class:`ChannelPolicy`.
+SAMPLER_NAMES: tuple[str, ...] = tuple(f.name for f in dataclasses.fields(SamplerOptions) if f.name != "seed")
+POLICY_NAMES: tuple[str, ...] = tuple(f.name for f in dataclasses.fields(ChannelPolicy))
 #: The package defaults, by name.
-DEFAULTS: Mapping[str, Any] = {f.name: f.default for f in dataclasses.fields(SamplerOptions)}
+DEFAULTS: Mapping[str, Any] = {f.name: f.default for f in _FIELDS}
 #: One-line descriptions, by name (CLI help, map hints).
-HELP: Mapping[str, str] = {f.name: f.metadata["help"] for f in dataclasses.fields(SamplerOptions)}
+HELP: Mapping[str, str] = {f.name: f.metadata["help"] for f in _FIELDS}
+#: Blend of the result: 1 is the sampler's output, 0 the blocked curve.
+DEFAULT_STRENGTH = DEFAULTS["strength"]
 
 
-def layered(*layers: Mapping[str, Any] | None, seed: int | None = None) -> SamplerOptions:
-    """Options from layers of overrides (None for an empty layer), the later winning.
+def layered(*layers: Mapping[str, Any] | None, seed: int | None = None) -> tuple[SamplerOptions, ChannelPolicy]:
+    """A channel's options from layers of overrides (None for an empty layer), the later winning.
 
     Every key present counts, None included (``sigma: null`` in a map asks for the
     default); a caller whose layer uses None for "not given" (the CLI) drops those keys.
@@ -95,4 +112,5 @@ def layered(*layers: Mapping[str, Any] | None, seed: int | None = None) -> Sampl
     for layer in layers:
         if layer:
             merged.update({k: v for k, v in layer.items() if k in OPTION_NAMES})
-    return SamplerOptions(**merged, seed=seed)
+    sampler = SamplerOptions(**{k: v for k, v in merged.items() if k in SAMPLER_NAMES}, seed=seed)
+    return sampler, ChannelPolicy(**{k: v for k, v in merged.items() if k in POLICY_NAMES})

@@ -70,6 +70,21 @@ def test_lively_flags_with_paper_mode_are_refused(scene, capsys):
     assert code == 1 and "guard given with mode paper" in err and not (scene / "o.usda").exists()
 
 
+def test_strength_flag_reaches_every_channel_it_does_not_override(scene):
+    (scene / "map.yaml").write_text(MAP.replace("{au: AU12, alpha: 0.8}", "{au: AU12, alpha: 0.8, strength: 0.25}"))
+    channels, document = report_of(scene, "--strength", "0.5")
+    assert channels["jawOpen"]["strength"] == 0.5 and channels["mouthSmileLeft"]["strength"] == 0.25
+    assert document["provenance"]["run"]["command_line"] == {"strength": 0.5}
+    blocked, _ = report_of(scene, "--strength", "0", name="zero")
+    assert blocked["jawOpen"]["quality"]["trace_max"] == 0.0  # strength 0 gives back the blocked curve
+
+
+def test_strength_flag_is_checked(scene, capsys):
+    code = main([str(scene / "blocked.usda"), str(scene / "o.usda"), "--map", str(scene / "map.yaml"), "--strength", "1.5"])
+    assert code == 2 and "--strength: expected a number from 0 to 1" in capsys.readouterr().err
+    assert not (scene / "o.usda").exists()
+
+
 def test_seed_reaches_each_channel_as_its_derived_seed(scene):
     channels, _ = report_of(scene, "--seed", "41", "--k", "2")
     for name, entry in channels.items():

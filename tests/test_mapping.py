@@ -259,4 +259,4 @@ def test_lively_only_options_with_paper_mode_are_a_map_error():
 def test_every_sampler_option_is_in_the_schema():
     # The schema is data: it must name exactly the options SamplerOptions defines.
     spec = load_schema()["$defs"]["options"]["properties"]
-    assert set(spec) == set(opts.OPTION_NAMES) | {"strength"}
+    assert set(spec) == set(opts.OPTION_NAMES)

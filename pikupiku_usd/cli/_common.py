@@ -47,6 +47,7 @@ _SAMPLER_FLAGS = {
     "guard": dict(type=whole_number, metavar="G"),
     "range": dict(choices=opts.RANGES),
     "band": dict(type=positive_float, metavar="B"),
+    "strength": dict(type=unit_interval, metavar="X"),
 }
 
 
@@ -67,7 +68,7 @@ def add_detail_options(parser: argparse.ArgumentParser) -> None:
     )
     for name in opts.OPTION_NAMES:
         group.add_argument(
-            f"--{name}", dest=name, default=None, **_SAMPLER_FLAGS[name],
+            f"--{name.replace('_', '-')}", dest=name, default=None, **_SAMPLER_FLAGS[name],
             help=f"{opts.HELP[name]}{_default_text(name)}",
         )
     group.add_argument(
@@ -86,7 +87,7 @@ def add_detail_options(parser: argparse.ArgumentParser) -> None:
 
 
 def sampler_overrides(args: argparse.Namespace) -> dict:
-    """The sampler options given on the command line (those left out are not overrides)."""
+    """The per-channel options given on the command line (those left out are not overrides)."""
     return {name: getattr(args, name) for name in opts.OPTION_NAMES if getattr(args, name, None) is not None}
 
 
