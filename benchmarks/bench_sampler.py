@@ -141,7 +141,7 @@ def cold_compile_seconds() -> float:
     """First-call time of the kernels in a fresh process with an empty numba cache."""
     code = (
         "import time; t = time.perf_counter(); from pikupiku_usd import sampler; "
-        "sampler._compile(); print(time.perf_counter() - t)"
+        "sampler.compile_kernels(); print(time.perf_counter() - t)"
     )
     with tempfile.TemporaryDirectory() as cache:
         env = dict(os.environ, NUMBA_CACHE_DIR=cache, PYTHONPATH=str(REPO))
@@ -234,7 +234,7 @@ def main(argv=None) -> int:
     t = time.perf_counter()
     from pikupiku_usd import sampler
 
-    sampler._compile()
+    sampler.compile_kernels()
     print(f"kernel load in this process (numba cache): {time.perf_counter() - t:.2f} s")
 
     results = {}

@@ -223,17 +223,19 @@ class FacsMap:
                 untouched.append((channel, "null in map"))
                 continue
             options, policy = opts.layered(self.defaults, given, entry.overrides)
-            self._check_mode(options, key)
+            self._check_mode(options, policy, key)
             detailed.append(
                 ChannelPlan(channel=channel, action_unit=entry.action_unit, options=options, policy=policy, map_key=key)
             )
         return MapPlan(detailed=tuple(detailed), untouched=tuple(untouched))
 
-    def _check_mode(self, options: SamplerOptions, key: str) -> None:
+    def _check_mode(self, options: SamplerOptions, policy: ChannelPolicy, key: str) -> None:
         """Lively-only options with ``mode: paper`` are an error, said here with the map's words."""
         if options.mode != "paper":
             return
         given = [name for name in opts.LIVELY_ONLY if getattr(options, name) is not None]
+        if policy.couple == "twins":
+            given.append("couple twins")
         if given:
             raise MappingError(
                 f"{self.label}: channels.{key}: {', '.join(given)} given with mode paper (from the map's defaults, "
@@ -310,6 +312,10 @@ _HINTS = {
     "guard": "use a whole number of frames, at least 0 (0 turns the guard off), or null for the window size",
     "range": "use 'match', 'reference', or null for the mode's default",
     "band": "use a positive number (weight units), or null for no band",
+    "couple_tolerance": "use a number >= 0 (weight units), for example 0.05",
+    "coverage": "use 'skip' or 'detail'",
+    "max_trace": "use a positive number (a fraction of the channel's range, for example 0.15), or 'none' to turn the check off",
+    "couple": "use 'twins', 'none', or null for the mode's default",
     "unmapped": "use 'keep' or 'error'",
     "match": "use 'normalized' or 'exact'",
     "idle_channels": "use 'keep' or 'detail'",

@@ -27,6 +27,16 @@ RANGES = ("match", "reference")
 RANGE_BY_MODE = {"lively": "match", "paper": "reference"}
 #: Options that only lively mode has; giving one with ``mode: paper`` is an error.
 LIVELY_ONLY = ("guard", "band")
+#: Options of coupled twins only (:func:`pikupiku_usd.sampler.detail_twins`), not of one channel.
+TWIN_ONLY = ("couple_tolerance",)
+#: ``coverage`` values: leave a channel the references do not cover as blocked, or detail it anyway.
+COVERAGES = ("skip", "detail")
+#: ``couple`` values: detail left/right twins together where their blocking agrees, or each alone.
+COUPLINGS = ("twins", "none")
+#: The default of ``couple`` in each mode (paper mode details every channel alone).
+COUPLE_BY_MODE = {"lively": "twins", "paper": "none"}
+#: How ``max_trace`` is turned off (in the map and on the command line).
+OFF = "none"
 
 #: Base random seed of a run; per-channel seeds are derived from it and the channel's name.
 DEFAULT_SEED = 0
@@ -48,14 +58,23 @@ class SamplerOptions:
     alpha: float = _option(0.9, "weight of the synthesized part of the window, 0..1")
     sigma: float | None = _option(None, "Gaussian falloff width (default window / 6.4)")
     k: int = _option(1, "draw among the k nearest patches (1: the nearest)")
-    mode: str = _option("lively", "lively (cut window, guard, range match) or paper (the paper's four steps)")
+    mode: str = _option("lively", "lively (cut window, guard, level match, twins) or paper (the paper's four steps)")
     guard: int | None = _option(None, "lively: frames during which a copied reference frame is not copied again (default window, 0 off)")
-    range: str | None = _option(None, "match (scale the reference up to the blocking) or reference (default: match in lively, reference in paper)")
+    range: str | None = _option(None, "match (bring the reference to the blocked levels) or reference (default: match in lively, reference in paper)")
     band: float | None = _option(None, "lively: keep patches whose centre is within this of the blocked value (default off)")
+    couple_tolerance: float = _option(0.05, "twins: a frame is detailed jointly where the blocked twins are this close over the window ahead")
     seed: int | None = _option(None, "seed of the k > 1 draw (None: fresh entropy)")
 
     def as_kwargs(self) -> dict[str, Any]:
-        """The fields as keyword arguments of :func:`pikupiku_usd.sampler.detail`."""
+        """The fields as keyword arguments of :func:`pikupiku_usd.sampler.detail` (one channel)."""
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name not in TWIN_ONLY}
+
+    def twin_kwargs(self) -> dict[str, Any]:
+        """The fields as keyword arguments of :func:`pikupiku_usd.sampler.detail_twins`."""
+        return self.record()
+
+    def record(self) -> dict[str, Any]:
+        """Every field by name (the report, the provenance)."""
         return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
 
     def effective(self, frames: int | None = None) -> "SamplerOptions":
@@ -81,9 +100,16 @@ class ChannelPolicy:
     """What the pipeline decides for one channel around the sampler's output."""
 
     strength: float = _option(1.0, "blend of the result: 1 the detailed curve, 0 the blocked curve")
+    coverage: str = _option("skip", "skip: leave a channel the references do not move (or need scaled > 3x) as blocked; detail: detail it anyway")
+    max_trace: float | None = _option(0.15, "restore a channel whose RMS distance to the blocking exceeds this fraction of its range ('none': off)")
+    couple: str | None = _option(None, "twins: detail left/right twins together where their blocking agrees; none: each alone (default: twins in lively, none in paper)")
 
-    def as_kwargs(self) -> dict[str, Any]:
-        """The fields by name."""
+    def effective(self, mode: str) -> "ChannelPolicy":
+        """The policy with ``couple``'s default for ``mode`` resolved."""
+        return dataclasses.replace(self, couple=COUPLE_BY_MODE.get(mode, "none") if self.couple is None else self.couple)
+
+    def record(self) -> dict[str, Any]:
+        """Every field by name (the report, the provenance)."""
         return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
 
 
@@ -106,11 +132,14 @@ def layered(*layers: Mapping[str, Any] | None, seed: int | None = None) -> tuple
 
     Every key present counts, None included (``sigma: null`` in a map asks for the
     default); a caller whose layer uses None for "not given" (the CLI) drops those keys.
-    Keys not in :data:`OPTION_NAMES` are ignored.
+    ``max_trace: none`` (:data:`OFF`) turns the trace guard off, as None does. Keys not in
+    :data:`OPTION_NAMES` are ignored.
     """
     merged: dict[str, Any] = {}
     for layer in layers:
         if layer:
             merged.update({k: v for k, v in layer.items() if k in OPTION_NAMES})
+    if merged.get("max_trace") == OFF:
+        merged["max_trace"] = None
     sampler = SamplerOptions(**{k: v for k, v in merged.items() if k in SAMPLER_NAMES}, seed=seed)
     return sampler, ChannelPolicy(**{k: v for k, v in merged.items() if k in POLICY_NAMES})

@@ -101,7 +101,7 @@ def report(summary: RunSummary, provenance: dict[str, Any]) -> dict[str, Any]:
             "animation": r.animation,
             "channel": r.channel,
             "action_unit": r.action_unit,
-            "options": r.options.as_kwargs(),
+            "options": r.options.record(),
             "strength": r.strength,
             "range_scale": _json_number(r.range_scale),
             "frames": int(r.times.size),

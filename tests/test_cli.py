@@ -194,7 +194,7 @@ def test_kernels_cached_reads_numba_s_index_files(monkeypatch):
 
     from pikupiku_usd import sampler
 
-    sampler._compile()  # compiles or loads every kernel; numba then has them in its cache
+    sampler.compile_kernels()  # compiles or loads every kernel; numba then has them in its cache
     assert sampler.kernels_cached() is True
     monkeypatch.setattr(os.path, "exists", lambda path: False)
     assert sampler.kernels_cached() is False

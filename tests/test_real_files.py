@@ -47,7 +47,7 @@ from pikupiku_usd import formats
 from pikupiku_usd.cli import main
 from pikupiku_usd.errors import PikupikuWarning
 from pikupiku_usd.reference import load_reference
-from pikupiku_usd.sampler import range_scale
+from pikupiku_usd.sampler import level_match
 from usd_builders import new_validation_errors
 
 pytestmark = pytest.mark.refdata
@@ -276,11 +276,10 @@ def reference_pieces(case: Case, refdata: Path, channel: str, action_unit: str, 
 
 def allowed_values(case: Case, refdata: Path, channel: str, action_unit: str, fps: float, blocked: np.ndarray) -> np.ndarray:
     """Every value the channel may draw on: the reference curves' values, as lively mode's
-    range match (the default) scales them for this blocked curve, and as they are."""
+    level match (the default) moves them for this blocked curve, and as they are."""
     pieces = reference_pieces(case, refdata, channel, action_unit, fps)
-    c = range_scale(blocked, pieces)
-    matched = [np.minimum(c * p, max(1.0, blocked.max())) for p in pieces]
-    return np.unique(np.concatenate(pieces + matched))
+    match = level_match(blocked, pieces)
+    return np.unique(np.concatenate(pieces + [match.apply(p) for p in pieces]))
 
 
 @functools.lru_cache(maxsize=None)
@@ -387,7 +386,7 @@ def test_detailed_channels_are_made_of_reference_values(case, runs, refdata):
             allowed = allowed_values(case, refdata, channel, au, a.fps, blocked)
             assert nearest_distance(detailed, allowed).max() < F32, f"{a.name}:{channel} has a non-reference value"
             low, high = raw_range(case, refdata, channel, au)
-            c = range_scale(blocked, reference_pieces(case, refdata, channel, au, a.fps))
+            c = level_match(blocked, reference_pieces(case, refdata, channel, au, a.fps)).scale
             high = max(high, min(c * high, max(1.0, blocked.max())))
             assert low - F32 <= detailed.min() and detailed.max() <= high + F32, (channel, low, high)
             off_reference = nearest_distance(blocked, allowed) > 1e-4

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from pikupiku_usd.errors import PikupikuWarning
-from pikupiku_usd.sampler import detail, detail_brute_force, gaussian_falloff, range_scale
+from pikupiku_usd.sampler import detail, detail_brute_force, gaussian_falloff, level_match
 
 ENGINES = [detail, detail_brute_force]
 
@@ -106,34 +106,79 @@ def test_lively_by_hand_left_part_and_cut_window(engine):
     np.testing.assert_array_equal(out, [0.7, 0.1, 0.2, 0.9, 0.1])
 
 
-def test_range_scale_by_hand():
-    pool = np.arange(101) * 0.004  # 0 .. 0.4; the 99th percentile is the 100th value, 0.396
-    assert range_scale([0.0, 1.2, 0.3], [pool]) == pytest.approx(1.05 * 1.2 / 0.396, rel=1e-14)
-    # Every reference is pooled, also one too short for any patch: 101 values 0.4 and 101
-    # values 0.8 put the 99th percentile at the 199th value, 0.8.
-    assert range_scale([1.2], [np.full(101, 0.4), np.full(101, 0.8)]) == pytest.approx(1.05 * 1.2 / 0.8, rel=1e-14)
-    assert range_scale([0.3], [pool]) == 1.0  # 1.05 * 0.3 < 0.396: never below 1
-    assert range_scale([1.0], [np.zeros(50)]) == 1.0  # p99 <= 0
-    assert range_scale([1.0], [-pool]) == 1.0
+def test_level_match_is_version_2s_range_match_when_the_reference_rests_at_0():
+    # 0, 0, 0.004, ..., 0.396: p1 is the 2nd value, 0, and p99 the 100th, 0.392.
+    pool = np.r_[0.0, np.arange(100) * 0.004]
+    match = level_match([0.0, 1.2, 0.3], [pool])
+    assert (match.reference_low, match.reference_high, match.low) == (0.0, pool[99], 0.0)
+    assert match.scale == np.float64(1.05) * 1.2 / pool[99]  # version 2's c, bit for bit
+    np.testing.assert_array_equal(match.apply(pool), np.minimum(match.scale * pool, 1.2))
+    # Every reference is pooled, also one too short for any patch: 101 values 0 and 101
+    # values 0.8 put p1 at 0 and p99 at the 199th value, 0.8.
+    assert level_match([1.2], [np.zeros(101), np.full(101, 0.8)]).scale == np.float64(1.05) * 1.2 / 0.8
+    assert level_match([0.3], [pool]).scale == 1.0  # 1.05 * 0.3 < 0.392 and 0 <= 0: unchanged
+    assert not level_match([0.3], [pool]).changes
+
+
+def test_level_match_by_hand():
+    # 0.004 .. 0.404 (101 values): p1 = 0.008, p99 = 0.400. Blocked 0.1 .. 1.2.
+    pool = (np.arange(101) + 1) * 0.004
+    match = level_match([0.1, 1.2, 0.3], [pool])
+    assert match.reference_low == pytest.approx(0.008, abs=1e-15) and match.reference_high == pytest.approx(0.400, abs=1e-15)
+    # new_lo = min(0.008, 0.1) = 0.008 (the rest stays), new_hi = max(0.4, 1.26) = 1.26
+    assert match.low == match.reference_low and match.high == pytest.approx(1.26, abs=1e-15)
+    assert match.scale == pytest.approx((1.26 - 0.008) / (0.400 - 0.008), rel=1e-14)
+    expected = np.minimum(np.maximum(0.008 + (pool - 0.008) * match.scale, 0.0), 1.2)
+    np.testing.assert_allclose(match.apply(pool), expected, rtol=1e-14)
+    assert match.apply(pool)[0] == 0.0  # below p1, and the rest stays: floored at 0
+    # A take resting above the blocked rest is brought down: 101 values 0.3 .. 0.9 (JMTechArt's
+    # brows) against a blocked 0 .. 0.2: new_lo = 0, new_hi = p99 = 0.894.
+    brows = 0.3 + np.arange(101) * 0.006
+    down = level_match([0.0, 0.2], [brows])
+    assert down.low == 0.0 and down.high == down.reference_high == pytest.approx(0.894, abs=1e-12)
+    assert down.scale == pytest.approx(0.894 / (0.894 - 0.306), rel=1e-12)
+    assert down.apply(brows).min() == 0.0 and down.apply(np.array([0.306]))[0] == pytest.approx(0.0, abs=1e-15)
+    # A still reference (p99 <= p1) is left alone.
+    assert level_match([1.0], [np.full(50, 0.4)]).scale == 1.0 and not level_match([1.0], [np.full(50, 0.4)]).changes
+    assert level_match([1.0], [-pool]).scale > 1.0  # negative values are levels too (and floored at 0)
+
+
+@pytest.mark.parametrize("engine", ENGINES)
+def test_level_match_with_p1_above_0_by_hand(engine):
+    # One reference of 8 frames, p1 = 0.2 (the two lowest are 0.2) and p99 = 0.6 (the two
+    # highest); blocked 0 .. 1: new_lo = 0, new_hi = 1.05, c = 1.05 / 0.4 = 2.625, so
+    # 0.2 -> 0, 0.3 -> 0.2625, 0.4 -> 0.525, 0.5 -> 0.7875, 0.6 -> 1.05, capped at 1.
+    reference = [0.2, 0.4, 0.6, 0.2, 0.3, 0.6, 0.5, 0.4]
+    matched = [0.0, 0.525, 1.0, 0.0, 0.2625, 1.0, 0.7875, 0.525]
+    np.testing.assert_allclose(level_match([0.0, 0.5, 1.0], [reference]).apply(np.array(reference)), matched, atol=1e-15)
+    # Window 5, alpha 1, no guard: only the synthesized past counts. Patches (centre):
+    # p0 [0 .525 1 0 .2625] (1), p1 [.525 1 0 .2625 1] (0), p2 [1 0 .2625 1 .7875] (.2625),
+    # p3 [0 .2625 1 .7875 .525] (1).
+    # t = 0: nothing to compare, all 0: p0 -> 1. t = 1: s[0] = 1 at j = 1: p1 is exact -> 0.
+    # t = 2: (1, 0) at j = 0, 1: p2 is exact -> .2625. t = 3: (0, .2625): p3 is exact -> 1.
+    # t = 4: (.2625, 1): p0 .2625 g0 + .475 g1, p1 .2625 g0, p2 .7375 g0 + g1, p3 .2625 g0 + .7375 g1 -> 0.
+    out = engine([0.0, 0.5, 1.0, 0.5, 0.0], [reference], window=5, alpha=1.0, mode="lively", guard=0, range="match")
+    np.testing.assert_allclose(out, [1.0, 0.0, 0.2625, 1.0, 0.0], atol=1e-15)
+    # As recorded, the same steps copy p0's 0.6, then p1's 0.2 ...: other values.
+    raw = engine([0.0, 0.5, 1.0, 0.5, 0.0], [reference], window=5, alpha=1.0, mode="lively", guard=0, range="reference")
+    assert raw[0] == 0.6 and raw[1] == 0.2
 
 
 @pytest.mark.parametrize("engine", ENGINES)
 @pytest.mark.parametrize("mode", ["lively", "paper"])
-def test_range_match_scales_and_caps_the_references(engine, mode):
+def test_level_match_scales_and_caps_the_references(engine, mode):
     rng = np.random.default_rng(1)
-    references = [rng.random(60) * 0.4, rng.random(3) * 0.4]  # the short one is pooled too
+    references = [0.1 + rng.random(60) * 0.4, 0.1 + rng.random(3) * 0.4]  # the short one is pooled too
     blocked = np.r_[np.linspace(0.0, 1.2, 20), np.full(20, 1.2)]
-    pool = np.sort(np.concatenate(references))
-    position = (pool.size - 1) * 0.99
-    below = math.floor(position)
-    p99 = pool[below] + (pool[below + 1] - pool[below]) * (position - below)
-    c = 1.05 * 1.2 / p99
-    assert c > 2.5
-    scaled = [np.minimum(c * r, 1.2) for r in references]  # cap max(1, max(blocked)) = 1.2
-    assert max(s.max() for s in scaled) == 1.2
+    pool = [x for r in references for x in r]
+    p1, p99 = _percentile(pool, 1), _percentile(pool, 99)
+    c = (1.05 * 1.2 - 0.0) / (p99 - p1)  # new_lo = min(p1, 0) = 0, new_hi = 1.05 * 1.2
+    assert c > 2.5 and p1 > 0.1
+    matched_refs = [np.minimum(np.maximum(0.0 + (r - p1) * c, 0.0), 1.2) for r in references]  # cap max(1, 1.2)
+    assert max(s.max() for s in matched_refs) == 1.2 and min(s.min() for s in matched_refs) == 0.0
     options = dict(window=7, alpha=0.8, mode=mode)
     matched = engine(blocked, references, range="match", **options)
-    np.testing.assert_allclose(matched, engine(blocked, scaled, range="reference", **options), rtol=1e-12)
+    np.testing.assert_allclose(matched, engine(blocked, matched_refs, range="reference", **options), rtol=1e-12)
     default = engine(blocked, references, **options)
     np.testing.assert_array_equal(default, matched if mode == "lively" else engine(blocked, references, range="reference", **options))
     assert matched.max() > 1.0  # a blocked curve above the reference's range is reached
@@ -143,9 +188,9 @@ def test_range_match_scales_and_caps_the_references(engine, mode):
 # The whole contract, written again in plain Python and compared on random curves
 
 
-def _percentile99(values):
+def _percentile(values, q):
     pool = sorted(values)
-    position = (len(pool) - 1) * 0.99
+    position = (len(pool) - 1) * q / 100
     below = math.floor(position)
     if below + 1 >= len(pool):
         return pool[below]
@@ -153,6 +198,18 @@ def _percentile99(values):
 
 
 _range = range  # `range` is an option name in by_the_book's signature
+
+
+def levels_by_the_book(blocked, refs):
+    """Rule 5, level match, in plain Python."""
+    pool = [x for r in refs for x in r]
+    lo_r, hi_r = _percentile(pool, 1), _percentile(pool, 99)
+    lo_b, hi_b = min(blocked), max(blocked)
+    new_lo, new_hi = min(lo_r, lo_b), max(hi_r, 1.05 * hi_b)
+    if hi_r <= lo_r or (new_lo, new_hi) == (lo_r, hi_r):
+        return refs
+    c = (new_hi - new_lo) / (hi_r - lo_r)
+    return [[min(max(new_lo + (x - lo_r) * c, 0.0), max(1.0, hi_b)) for x in r] for r in refs]
 
 
 def by_the_book(blocked, references, *, window, alpha, sigma=None, k=1, seed=None, mode, guard=None, range=None, band=None):
@@ -164,11 +221,7 @@ def by_the_book(blocked, references, *, window, alpha, sigma=None, k=1, seed=Non
     weight = [(alpha if j < h else 1 - alpha) * g[j] for j in _range(n)]
     refs = [[float(x) for x in r] for r in references]
     if (range or {"lively": "match", "paper": "reference"}[mode]) == "match":
-        p99 = _percentile99([x for r in refs for x in r])
-        top = max(blocked)
-        c = max(1.0, 1.05 * top / p99) if p99 > 0 else 1.0
-        if c > 1:
-            refs = [[min(c * x, max(1.0, top)) for x in r] for r in refs]
+        refs = levels_by_the_book(blocked, refs)
     patches = [(r, p) for r, ref in enumerate(refs) for p in _range(len(ref) - n + 1)]
     rng = np.random.default_rng(seed) if k > 1 else None
 
@@ -242,3 +295,87 @@ def test_engines_follow_the_book(case):
         warnings.simplefilter("ignore", PikupikuWarning)  # short curves
         for engine in ENGINES:
             np.testing.assert_allclose(engine(blocked, references, **options), expected, rtol=1e-12, atol=0)
+
+
+def twins_by_the_book(blocked_a, blocked_b, refs_a, refs_b, *, window, alpha, k=1, seeds=(None, None), guard=None,
+                      band=None, tolerance=0.05):
+    """Rule 7 in plain Python: two lively channels, joint where their blocking agrees."""
+    length = len(blocked_a)
+    n = window if length >= window else (length if length % 2 else length - 1)
+    h = (n - 1) // 2
+    sigma = n / 6.4
+    g = [math.exp(-((j - h) ** 2) / (2 * sigma**2)) for j in _range(n)]
+    weight = [(alpha if j < h else 1 - alpha) * g[j] for j in _range(n)]
+    twins = []
+    for blocked, refs, seed in ((blocked_a, refs_a, seeds[0]), (blocked_b, refs_b, seeds[1])):
+        refs = levels_by_the_book(blocked, [[float(x) for x in r] for r in refs])
+        twins.append({"b": blocked, "refs": refs, "s": [0.0] * length, "copied": {},
+                      "rng": np.random.default_rng(seed) if k > 1 else None})
+    patches = [(r, p) for r, ref in enumerate(refs_a) for p in _range(len(ref) - n + 1)]
+    guard = n if guard is None else guard
+
+    def distance(twin, patch, t):
+        r, p = patch
+        d = 0.0
+        for j in _range(n):
+            if 0 <= t - h + j <= length - 1:
+                value = twin["s"][t - h + j] if j < h else twin["b"][t - h + j]
+                d += weight[j] * abs(value - twin["refs"][r][p + j])
+        return d
+
+    def in_band(twin, patch, t):
+        r, p = patch
+        return abs(twin["refs"][r][p + h] - twin["b"][t]) <= band
+
+    def fresh(twin, patch, t):
+        r, p = patch
+        return twin["copied"].get((r, p + h), -(10**9)) < t - guard
+
+    def choose(members, t, rng):
+        candidates = patches
+        if band is not None:
+            candidates = [c for c in candidates if all(in_band(m, c, t) for m in members)] or candidates
+        if guard > 0:
+            candidates = [c for c in candidates if all(fresh(m, c, t) for m in members)] or candidates
+        total = {c: sum(distance(m, c, t) for m in members) for c in candidates}  # A's plus B's
+        ranked = sorted(candidates, key=lambda c: (total[c], c))
+        if rng is None:
+            return ranked[0]
+        return ranked[int(rng.integers(min(k, len(ranked))))]
+
+    for t in _range(length):
+        joint = all(abs(blocked_a[u] - blocked_b[u]) <= tolerance for u in _range(t, min(length - 1, t + h) + 1))
+        groups = [twins] if joint else [[twins[0]], [twins[1]]]
+        for members in groups:
+            r, p = choose(members, t, members[0]["rng"])
+            for m in members:
+                m["s"][t] = m["refs"][r][p + h]
+                m["copied"][(r, p + h)] = t
+    return twins[0]["s"], twins[1]["s"]
+
+
+@pytest.mark.parametrize("case", range(30))
+def test_twin_engines_follow_the_book(case):
+    from pikupiku_usd.sampler import detail_twins, detail_twins_brute_force
+
+    rng = np.random.default_rng(300 + case)
+    window = int(rng.choice([5, 7]))
+    lengths = rng.integers(window, 40, rng.integers(1, 3))
+    refs_a = [np.round(rng.random(int(n)) * 0.5, 2) for n in lengths]
+    refs_b = [np.round(r + rng.choice([0.0, 0.02, 0.2], r.size), 2) for r in refs_a]
+    blocked_a = np.round(rng.random(int(rng.integers(3, 25))), 1)
+    blocked_b = np.where(rng.random(blocked_a.size) < 0.7, blocked_a, np.round(rng.random(blocked_a.size), 1))
+    options = dict(window=window, alpha=float(rng.choice([0.0, 0.5, 0.8])))
+    book = dict(options, guard=[None, 0, 1, 3][case % 4], band=[None, 0.05, 0.3][case % 3],
+                tolerance=[0.05, 0.0, 0.2][case % 3])
+    if case % 2:
+        book.update(k=int(rng.integers(2, 4)), seeds=(case, case + 7))
+    expected = twins_by_the_book(blocked_a, blocked_b, refs_a, refs_b, **book)
+    kwargs = dict(options, guard=book["guard"], band=book["band"], couple_tolerance=book["tolerance"],
+                  k=book.get("k", 1), seed=book.get("seeds", (None, None)))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", PikupikuWarning)  # short curves
+        for engine in (detail_twins, detail_twins_brute_force):
+            a, b = engine(blocked_a, blocked_b, refs_a, refs_b, **kwargs)
+            np.testing.assert_allclose(a, expected[0], rtol=1e-12, atol=0)
+            np.testing.assert_allclose(b, expected[1], rtol=1e-12, atol=0)

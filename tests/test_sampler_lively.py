@@ -13,7 +13,7 @@ import pytest
 
 from pikupiku_usd.errors import PikupikuWarning, SamplerError
 from pikupiku_usd.options import SamplerOptions
-from pikupiku_usd.sampler import ChannelJob, detail, detail_brute_force, detail_many, range_scale
+from pikupiku_usd.sampler import ChannelJob, detail, detail_brute_force, detail_many, level_match
 
 @pytest.mark.parametrize("k", [1, 2, 4])
 @pytest.mark.parametrize("engine", [detail, detail_brute_force])
@@ -86,9 +86,9 @@ def test_huge_guard_is_the_whole_curve():
     )
 
 
-def test_range_scale_that_would_be_infinite_is_an_error():
-    references = [np.r_[np.full(200, 5e-324), 0.0]]
-    assert range_scale([2.0], references) == np.inf
+def test_level_scale_that_would_be_infinite_is_an_error():
+    references = [np.r_[np.zeros(100), np.full(100, 5e-324)]]  # p1 = 0, p99 = 5e-324
+    assert level_match([2.0], references).scale == np.inf
     for engine in (detail, detail_brute_force):
         with pytest.raises(SamplerError, match=r"channel 'AU09'.*infinite factor.*range='reference'"):
             engine(np.full(30, 2.0), references, mode="lively", channel="AU09")

@@ -35,6 +35,12 @@ unit_interval = checked(float, lambda v: 0.0 <= v <= 1.0, "a number from 0 to 1"
 positive_float = checked(float, lambda v: 0.0 < v < float("inf"), "a positive number")
 positive_int = checked(int, lambda v: v >= 1, "a whole number >= 1")
 whole_number = checked(int, lambda v: v >= 0, "a whole number >= 0")
+non_negative_float = checked(float, lambda v: 0.0 <= v < float("inf"), "a number >= 0")
+positive_or_off = checked(
+    lambda text: opts.OFF if text.strip().lower() == opts.OFF else float(text),
+    lambda v: v == opts.OFF or 0.0 < v < float("inf"),
+    f"a positive number or '{opts.OFF}'",
+)
 
 #: How the CLI spells and checks each sampler option; names, defaults and help come
 #: from :class:`pikupiku_usd.options.SamplerOptions`.
@@ -47,7 +53,11 @@ _SAMPLER_FLAGS = {
     "guard": dict(type=whole_number, metavar="G"),
     "range": dict(choices=opts.RANGES),
     "band": dict(type=positive_float, metavar="B"),
+    "couple_tolerance": dict(type=non_negative_float, metavar="T"),
     "strength": dict(type=unit_interval, metavar="X"),
+    "coverage": dict(choices=opts.COVERAGES),
+    "max_trace": dict(type=positive_or_off, metavar="E"),
+    "couple": dict(choices=opts.COUPLINGS),
 }
 
 

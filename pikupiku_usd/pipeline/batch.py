@@ -294,9 +294,9 @@ def detail_batch(
     else:
         jobs = jobs or os.cpu_count() or 1
         if jobs > 1 and len(tasks) > 1:
-            from ..sampler import _compile
+            from ..sampler import compile_kernels
 
-            _compile()  # fill numba's cache once, so the workers load the kernels instead of compiling them
+            compile_kernels()  # fill numba's cache once, so the workers load the kernels instead of compiling them
         _run_local(tasks, jobs, report)
     order = {t.shot.input: i for i, t in enumerate(tasks)}
     return BatchSummary(tuple(sorted(results, key=lambda r: order.get(r.input, 0))), time.perf_counter() - started)

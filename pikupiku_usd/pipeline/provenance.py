@@ -35,7 +35,7 @@ def channel_record(result: ChannelResult) -> dict[str, Any]:
     """A channel's effective options, strength and range scale, as recorded."""
     return {
         "action_unit": result.action_unit,
-        "options": result.options.as_kwargs(),
+        "options": result.options.record(),
         "strength": result.strength,
         "range_scale": float(result.range_scale),
     }

@@ -191,7 +191,7 @@ def detail_animations(
             seeded = replace(ch_plan.options, seed=channel_seed(options.seed, anim.name, ch_plan.channel))
             effective = seeded.effective(blocked.size)
             # a curve under 3 frames is returned unchanged: no range match applies to it
-            scale = sampler.range_scale(blocked, refs) if effective.range == "match" and effective.window >= 3 else 1.0
+            scale = sampler.level_match(blocked, refs).scale if effective.range == "match" and effective.window >= 3 else 1.0
             work.append(_Work(a_index, ch_plan, seeded, blocked, refs, float(scale)))
 
     if no_reference:

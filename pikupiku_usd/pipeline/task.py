@@ -248,6 +248,6 @@ def warm_up() -> None:
 
     for module in sorted({m for _, m in formats.ADAPTERS.values()}):
         importlib.import_module(f"{formats.__name__}.{module}")
-    from ..sampler import _compile
+    from ..sampler import compile_kernels
 
-    _compile()
+    compile_kernels()

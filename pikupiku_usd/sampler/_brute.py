@@ -3,29 +3,65 @@
 Every choice computes the distance to every patch, term by term over ``j`` in
 ascending order (``d += w[j] * abs(P[j] - W[j])``, over the positions the window
 has), and takes the first minimum in ``(r, p)`` order, or for ``k > 1`` ranks the
-candidates by a stable sort of their distances. It is the reference and test oracle
-of the compiled engine (:mod:`pikupiku_usd.sampler`).
+candidates by a stable sort of their distances. Coupled twins (rule 7) add the two
+channels' distances, each summed on its own. It is the reference and test oracle of
+the compiled engine (:mod:`pikupiku_usd.sampler`).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from pikupiku_usd.sampler._plan import Plan
+from pikupiku_usd.sampler._plan import Plan, TwinPlan
+
+
+def _patches(plan: Plan) -> np.ndarray:
+    # Columns of the patch matrix: patches[j, i] is sample j of the i-th patch in (r, p) order.
+    return np.ascontiguousarray(
+        np.concatenate([np.lib.stride_tricks.sliding_window_view(r, plan.window) for r in plan.references]).T
+    )
+
+
+def _rng(plan: Plan):
+    return np.random.default_rng(plan.seed) if plan.k > 1 else None
 
 
 def run(plan: Plan) -> np.ndarray:
     """The detailed curve of a plan, by exhaustive search."""
     if plan.unchanged:
         return plan.blocked.copy()
-    # Columns of the patch matrix: patches[j, i] is sample j of the i-th patch in (r, p) order.
-    patches = np.ascontiguousarray(
-        np.concatenate([np.lib.stride_tricks.sliding_window_view(r, plan.window) for r in plan.references]).T
-    )
-    rng = np.random.default_rng(plan.seed) if plan.k > 1 else None
     if plan.mode == "paper":
-        return _paper(plan, patches, rng)
-    return _lively(plan, patches, rng)
+        return _paper(plan, _patches(plan), _rng(plan))
+    return _Lively(plan).run()
+
+
+def run_twins(plan: TwinPlan) -> tuple[np.ndarray, np.ndarray]:
+    """The detailed curves of two coupled twins, by exhaustive search."""
+    if plan.unchanged:
+        return plan.a.blocked.copy(), plan.b.blocked.copy()
+    a, b = _Lively(plan.a), _Lively(plan.b)
+    h, length = plan.a.half, plan.a.blocked.size
+    for t in range(length):
+        right = range(t, min(length - 1, t + h) + 1)
+        joint = all(abs(plan.a.blocked[u] - plan.b.blocked[u]) <= plan.tolerance for u in right)
+        if not joint:
+            a.step(t)
+            b.step(t)
+            continue
+        distance = a.distance(t) + b.distance(t)  # each summed on its own, then A's plus B's
+        candidates = a.every
+        if a.plan.band is not None:
+            inside = np.flatnonzero(a.in_band(t) & b.in_band(t))
+            if inside.size:
+                candidates = inside
+        if a.plan.guard > 0:
+            fresh = candidates[a.fresh(candidates, t) & b.fresh(candidates, t)]
+            if fresh.size:
+                candidates = fresh
+        best = _pick(distance, candidates, a.plan.k, a.rng)  # one draw, from A's generator
+        a.copy(t, best)
+        b.copy(t, best)
+    return a.s, b.s
 
 
 def _pick(distance: np.ndarray, candidates: np.ndarray, k: int, rng) -> int:
@@ -62,34 +98,62 @@ def _paper(plan: Plan, patches: np.ndarray, rng) -> np.ndarray:
     return s
 
 
-def _lively(plan: Plan, patches: np.ndarray, rng) -> np.ndarray:
-    n, h = plan.window, plan.half
-    blocked = plan.blocked
-    length = blocked.size
-    centres = patches[h]
-    # The reference frame each patch's centre is, numbered over the references end to end.
-    starts = np.cumsum([0] + [r.size for r in plan.references[:-1]])
-    frame = np.concatenate([s + h + np.arange(r.size - n + 1) for s, r in zip(starts, plan.references)])
-    last_copied = np.full(sum(r.size for r in plan.references), -(length + 1), dtype=np.int64)
-    every = np.arange(patches.shape[1])
-    s = np.empty(length)
-    for t in range(length):
-        # The cut window: left positions hold s[t-h+j] when t-h+j >= 0, right ones
-        # blocked[t-h+j] when t-h+j <= T-1.
-        distance = np.zeros(patches.shape[1])
+class _Lively:
+    """One channel's lively steps (its patches, output, guard list and generator)."""
+
+    def __init__(self, plan: Plan) -> None:
+        self.plan = plan
+        self.patches = _patches(plan)
+        self.centres = self.patches[plan.half]
+        # The reference frame each patch's centre is, numbered over the references end to end.
+        starts = np.cumsum([0] + [r.size for r in plan.references[:-1]])
+        n, h = plan.window, plan.half
+        self.frame = np.concatenate([s + h + np.arange(r.size - n + 1) for s, r in zip(starts, plan.references)])
+        self.last_copied = np.full(sum(r.size for r in plan.references), -(plan.blocked.size + 1), dtype=np.int64)
+        self.every = np.arange(self.patches.shape[1])
+        self.s = np.empty(plan.blocked.size)
+        self.rng = _rng(plan)
+
+    def distance(self, t: int) -> np.ndarray:
+        """The cut window's distance to every patch at step ``t``.
+
+        Left positions hold ``s[t-h+j]`` when ``t-h+j >= 0``, right ones
+        ``blocked[t-h+j]`` when ``t-h+j <= T-1``.
+        """
+        plan, n, h = self.plan, self.plan.window, self.plan.half
+        length = plan.blocked.size
+        distance = np.zeros(self.patches.shape[1])
         for j in range(max(0, h - t), min(n, length + h - t)):
-            value = s[t - h + j] if j < h else blocked[t - h + j]
-            distance += plan.weights[j] * np.abs(patches[j] - value)
-        candidates = every
-        if plan.band is not None:
-            inside = np.flatnonzero(np.abs(centres - blocked[t]) <= plan.band)
+            value = self.s[t - h + j] if j < h else plan.blocked[t - h + j]
+            distance += plan.weights[j] * np.abs(self.patches[j] - value)
+        return distance
+
+    def in_band(self, t: int) -> np.ndarray:
+        return np.abs(self.centres - self.plan.blocked[t]) <= self.plan.band
+
+    def fresh(self, candidates: np.ndarray, t: int) -> np.ndarray:
+        """Which ``candidates`` the guard leaves: centres not copied at steps ``t-G .. t-1``."""
+        return self.last_copied[self.frame[candidates]] < t - self.plan.guard
+
+    def copy(self, t: int, best: int) -> None:
+        self.s[t] = self.centres[best]
+        self.last_copied[self.frame[best]] = t
+
+    def step(self, t: int) -> None:
+        """One lively step of this channel alone."""
+        distance = self.distance(t)
+        candidates = self.every
+        if self.plan.band is not None:
+            inside = np.flatnonzero(self.in_band(t))
             if inside.size:
                 candidates = inside
-        if plan.guard > 0:
-            fresh = candidates[last_copied[frame[candidates]] < t - plan.guard]
+        if self.plan.guard > 0:
+            fresh = candidates[self.fresh(candidates, t)]
             if fresh.size:
                 candidates = fresh
-        best = _pick(distance, candidates, plan.k, rng)
-        s[t] = centres[best]
-        last_copied[frame[best]] = t
-    return s
+        self.copy(t, _pick(distance, candidates, self.plan.k, self.rng))
+
+    def run(self) -> np.ndarray:
+        for t in range(self.plan.blocked.size):
+            self.step(t)
+        return self.s

@@ -1,7 +1,7 @@
 """Checking and planning one channel for the sampler's engines (private).
 
 :func:`plan` validates the arguments of :func:`pikupiku_usd.sampler.detail` (and of
-its exhaustive twin), applies the short-curve rule and the range match, and returns a
+its exhaustive twin), applies the short-curve rule and the level match, and returns a
 :class:`Plan` that either engine runs. The weights of every kind of step come from
 here too, so both engines weigh alike; the exhaustive engine restricts its sums to
 the positions that exist on its own, from the step's frame.
@@ -18,6 +18,7 @@ import numpy as np
 
 from pikupiku_usd.errors import SamplerError
 from pikupiku_usd.options import DEFAULTS, LIVELY_ONLY, MODES, RANGE_BY_MODE, RANGES, SIGMA_DIVISOR
+from pikupiku_usd.sampler.levels import level_match
 
 
 @dataclass(frozen=True)
@@ -35,7 +36,7 @@ class Plan:
     seed: object
     guard: int  # lively: frames (at most the curve's length); 0 off (and in paper mode)
     band: float | None  # lively: None off
-    scale: float  # the range scale c applied to the references (1: unchanged)
+    scale: float  # the level-match scale c applied to the references (1: unchanged)
     warnings: tuple[str, ...]
     unchanged: bool  # curve too short for any window: returned as it is
 
@@ -97,53 +98,15 @@ def gaussian_falloff(window: int, sigma: float) -> np.ndarray:
     return g
 
 
-def range_scale(blocked, references) -> float:
-    """The range-match scale ``c`` of one channel (ALGORITHM.md, "Lively mode", item 3).
-
-    ``c = max(1, 1.05 * max(blocked) / p99)``, with ``p99`` the 99th percentile
-    (numpy's default, linear) of all the channel's reference values pooled, short
-    references included; ``c = 1`` when ``p99 <= 0`` (or there is no value). Computed
-    as ``(1.05 * m) / p99`` in float64; it may be ``inf`` when ``p99`` is tiny.
-
-    Parameters
-    ----------
-    blocked : array_like of float
-        The channel's blocked curve.
-    references : sequence of array_like of float
-        All the channel's reference curves.
-
-    Returns
-    -------
-    float
-        The scale, >= 1. With ``c > 1`` the sampler replaces every reference value
-        ``x`` by ``min(c * x, max(1, max(blocked)))``.
-    """
-    curve = np.asarray(blocked, dtype=np.float64).ravel()
-    pool = [np.asarray(r, dtype=np.float64).ravel() for r in references]
-    values = np.concatenate(pool) if pool else np.empty(0)
-    if curve.size == 0 or values.size == 0:
-        return 1.0
-    p99 = np.percentile(values, 99)
-    if not p99 > 0.0:
-        return 1.0
-    with np.errstate(over="ignore"):
-        c = np.float64(1.05) * curve.max() / p99
-    return float(max(1.0, c))
-
-
-def _match_range(references: tuple[np.ndarray, ...], curve: np.ndarray, place: str) -> tuple[tuple[np.ndarray, ...], float]:
-    c = range_scale(curve, references)
-    if not math.isfinite(c):
+def _match_levels(references: tuple[np.ndarray, ...], curve: np.ndarray, place: str) -> tuple[tuple[np.ndarray, ...], float]:
+    match = level_match(curve, references)
+    if not math.isfinite(match.scale):
         raise SamplerError(
-            f"{place}: the range match would scale the references by an infinite factor (their 99th percentile "
-            f"is too small against the blocked maximum {curve.max():g}); expected references of the blocked "
-            "curve's scale: rescale them, or use range='reference'"
+            f"{place}: the level match would scale the references by an infinite factor (their 1st to 99th "
+            f"percentiles, {match.reference_low:g} to {match.reference_high:g}, are too close against the blocked "
+            f"range {curve.min():g} to {curve.max():g}); expected references that move: add some, or use range='reference'"
         )
-    if c == 1.0:
-        return references, c
-    cap = max(1.0, float(curve.max()))
-    with np.errstate(over="ignore"):
-        return tuple(np.ascontiguousarray(np.minimum(c * r, cap)) for r in references), c
+    return tuple(match.apply(r) for r in references), match.scale
 
 
 def _check_options(place, window, alpha, sigma, k, mode, guard, range, band, seed) -> None:
@@ -219,7 +182,7 @@ def plan(blocked, references, *, window, alpha, sigma, k, mode, guard, range, ba
         )
     scale = 1.0
     if matched:  # over every reference, the short ones too
-        refs, scale = _match_range(refs, curve, place)
+        refs, scale = _match_levels(refs, curve, place)
     usable = tuple(r for r in refs if r.size >= window)
 
     lowest = min(float(curve.min()), *(float(r.min()) for r in usable))
@@ -241,6 +204,81 @@ def plan(blocked, references, *, window, alpha, sigma, k, mode, guard, range, ba
     else:
         guard = 0
     return Plan(channel, mode, curve, usable, window, weights, g, k, seed, guard, band, scale, tuple(notes), False)
+
+
+@dataclass(frozen=True)
+class TwinPlan:
+    """Two validated channels coupled as twins (ALGORITHM.md rule 7): ``a`` the left, ``b`` the other.
+
+    Both are lively plans of the same length whose references have the same lengths in
+    the same order, so a patch position means one moment of one recording for both.
+    """
+
+    a: Plan
+    b: Plan
+    tolerance: float  # a step is joint when the blocked twins are this close over its right part
+
+    @property
+    def unchanged(self) -> bool:
+        return self.a.unchanged
+
+
+def _pair(value, what: str, place: str) -> tuple:
+    if isinstance(value, tuple):
+        if len(value) != 2:
+            raise SamplerError(f"{place}: {what} is a tuple of {len(value)}; expected one value for both twins or a pair (A, B)")
+        return value
+    return value, value
+
+
+def plan_twins(blocked_a, blocked_b, references_a, references_b, *, couple_tolerance, seed, channel, **options) -> TwinPlan:
+    """Validate two twins' arguments and plan each (see :func:`pikupiku_usd.sampler.detail_twins`).
+
+    ``seed`` and ``channel`` are one value for both twins or a pair ``(A, B)``; every
+    other option is the same for both.
+    """
+    names = _pair(channel, "channel", "sampler")
+    place = where(f"{names[0]} / {names[1]}" if names[0] is not None else None)
+    mode = options.get("mode")
+    if mode == "paper":
+        raise SamplerError(
+            f"{place}: twins are coupled in lively mode only (ALGORITHM.md rule 7); mode='paper' details each "
+            "channel alone: use detail() for each, or mode='lively'"
+        )
+    if not _is_real(couple_tolerance) or not _is_finite(couple_tolerance) or couple_tolerance < 0:
+        raise SamplerError(f"{place}: couple_tolerance={couple_tolerance!r}; expected a finite number >= 0 (weight units)")
+    seeds = _pair(seed, "seed", place)
+    a = plan(blocked_a, references_a, seed=seeds[0], channel=names[0], **options)
+    b = plan(blocked_b, references_b, seed=seeds[1], channel=names[1], **options)
+    if a.blocked.size != b.blocked.size:
+        raise SamplerError(
+            f"{place}: the twins' blocked curves have {a.blocked.size} and {b.blocked.size} frames; "
+            "expected the same number (twins are channels of one animation)"
+        )
+    lengths_a = [np.asarray(r).size for r in references_a]
+    lengths_b = [np.asarray(r).size for r in references_b]
+    if lengths_a != lengths_b:
+        raise SamplerError(
+            f"{place}: the twins' references have lengths {lengths_a[:6]} and {lengths_b[:6]}; expected the same "
+            "recording segments for both (the same number of curves with equal lengths, in the same order)"
+        )
+    return TwinPlan(a, b, float(couple_tolerance))
+
+
+def joint_steps(blocked_a: np.ndarray, blocked_b: np.ndarray, window: int, tolerance: float) -> np.ndarray:
+    """Boolean mask of the twins' joint steps (ALGORITHM.md rule 7).
+
+    Step ``t`` is joint when ``|bA[u] - bB[u]| <= tolerance`` for every existing
+    right-part frame ``u = t .. min(T-1, t+h)``, ``h = (window - 1) // 2``.
+    """
+    a = np.asarray(blocked_a, dtype=np.float64)
+    b = np.asarray(blocked_b, dtype=np.float64)
+    h = (int(window) - 1) // 2
+    close = np.abs(a - b) <= tolerance
+    # far[t]: frames from t on that are not close, counted backwards; joint when none in t .. t+h
+    apart = np.concatenate([np.cumsum(~close[::-1])[::-1], [0]])
+    ends = np.minimum(np.arange(a.size) + h + 1, a.size)
+    return (apart[: a.size] - apart[ends]) == 0
 
 
 def lively_step_weights(plan: Plan) -> np.ndarray:

@@ -3,11 +3,15 @@
 This is the one description of how :func:`pikupiku_usd.sampler.detail` finds the
 patches an exhaustive search would choose; the synthesis loops that call it, once
 per choice, are in :mod:`pikupiku_usd.sampler._kernel`. The references are
-concatenated into one array ``ref``; patch ``q`` is ``ref[q : q + N]`` and
-``valid[q]`` says it does not cross into the next reference, so index order is the
-contract's ``(r, p)`` order. Lively mode's rules leave some patches out of a step
-(:func:`excluded`: the guard, the band); they are simply never entered among the
-k best, which changes no bound below.
+concatenated into one array per channel, ``ref[c]``; patch ``q`` of channel ``c`` is
+``ref[c, q : q + N]`` and ``valid[q]`` says it does not cross into the next
+reference, so index order is the contract's ``(r, p)`` order. One channel is searched
+alone (``ref`` has one row, or a search names one row); coupled twins (ALGORITHM.md
+rule 7) have two rows with the same positions, and a joint step searches both: its
+distance is each channel's distance summed on its own, then added in channel order
+(A's plus B's). Lively mode's rules leave some patches out of a step
+(:func:`excluded`: the guard, the band, of every channel searched); they are simply
+never entered among the k best, which changes no bound below.
 
 The search, per choice
 ----------------------
@@ -38,22 +42,25 @@ The search, per choice
 Exactness argument (why the result is bit-for-bit the brute force's)
 -------------------------------------------------------------------
 * The distance of every candidate that may be chosen is computed as
-  ``d += w[j] * abs(ref[q + j] - W[j])`` for ``j = 0 .. N-1``: the same IEEE
-  operations, in the same order, as the NumPy reference (no ``fastmath``, so no
-  reassociation and no FMA contraction).
+  ``d += w[j] * abs(ref[c, q + j] - W[c, j])`` for ``j = 0 .. N-1``, per channel,
+  and the channels' sums added in order to 0.0 (for one channel ``0.0 + d == d``):
+  the same IEEE operations, in the same order, as the NumPy reference (no
+  ``fastmath``, so no reassociation and no FMA contraction).
 * Every bound term is <= the matching distance term *in floating point*: IEEE
   rounding is monotone, so ``lo - W <= ref[q+j] - W`` survives rounding, and so on
   through the product. Block bounds and head sums add their terms in ascending
-  ``j``, like the distance, and adding non-negative terms is monotone too, so
-  those bounds are <= the computed distance bit for bit. That makes two tests
+  ``j``, like the distance, each channel on its own and then the channels in order,
+  and adding non-negative terms is monotone too, so those bounds are <= the
+  computed distance bit for bit. That makes two tests
   safe: ``bound > limit`` (skip), and ``bound >= k-th best distance`` for patches
   whose indices all exceed the k-th best's (at best a tie, which loses on index).
 * The value band is widened by ``_BAND_MARGIN`` (relative and absolute) and
-  ``_TINY``, far more than the rounding of ``limit / w`` and of the band's ends.
+  ``_TINY``, far more than the rounding of ``limit / w`` and of the band's ends. It
+  looks at the first channel searched: its heaviest term alone is <= the total.
 * Early abandoning adds terms in another order, so it only uses
   ``partial > limit``, where ``limit`` is the k-th best distance times
   ``1 + _MARGIN``, plus ``_TINY``; reordering a sum of N non-negative terms moves
-  it by a relative ``N * 2**-53`` at most, far below the margin (or, among
+  it by a relative ``2N * 2**-53`` at most (two channels), far below the margin (or, among
   subnormal numbers, by a few ``2**-1074``, far below ``_TINY``). The margin is
   kept on the block tests too, as a second line of defence.
 * When the k-th best distance is exactly 0 no later patch can enter, so the
@@ -90,25 +97,25 @@ class Terms(NamedTuple):
 
 
 class Envelopes(NamedTuple):
-    """What the search knows of the reference beyond its samples."""
+    """What the search knows of each channel's reference beyond its samples (one row a channel)."""
 
-    lo_coarse: np.ndarray  # block_envelopes over coarse blocks
+    lo_coarse: np.ndarray  # (C, N, blocks) block_envelopes over coarse blocks
     hi_coarse: np.ndarray
     lo_fine: np.ndarray  # ... over fine blocks
     hi_fine: np.ndarray
     span_coarse: int  # patch starts a block, coarse a multiple of fine
     span_fine: int
-    sorted_val: np.ndarray  # every sample of ref by value (the value band)
-    sorted_pos: np.ndarray  # ... and its position in ref
+    sorted_val: np.ndarray  # (C, L) every sample of ref[c] by value (the value band)
+    sorted_pos: np.ndarray  # ... and its position in ref[c]
 
 
 class Rule(NamedTuple):
     """Which patches lively mode leaves out at a step (:func:`excluded`); paper mode leaves none."""
 
-    last_copied: np.ndarray  # int64 per frame of ref: the last step that copied it (very negative: none)
+    last_copied: np.ndarray  # (C, L) int64 per frame of ref[c]: the last step that copied it (very negative: none)
     since: int  # frames copied at steps >= since are guarded (a huge value: no guard)
-    centre: int  # h: the centre frame of patch q is ref[q + h]
-    target: float  # blocked[t]: the band is around it
+    centre: int  # h: the centre frame of patch q is ref[c, q + h]
+    target: np.ndarray  # (C,) blocked[c, t]: the band is around it
     radius: float  # the band (inf: no band)
 
 
@@ -163,48 +170,56 @@ def sliding_min_max(values, span):
 
 @njit(cache=True, nogil=True)
 def block_envelopes(values, n_starts, window, span):
-    """Envelopes of blocks of ``span`` consecutive patch starts, laid out block-major.
+    """Envelopes of blocks of ``span`` consecutive patch starts, per channel, laid out block-major.
 
-    ``lo[j, m] = min(values[m*span + j : m*span + j + span])`` (cut at the end), so
-    sample j of every patch starting in block m lies in ``[lo[j, m], hi[j, m]]``,
-    and a row ``lo[j]`` is contiguous over blocks (the bound loop vectorises).
+    ``lo[c, j, m] = min(values[c, m*span + j : m*span + j + span])`` (cut at the
+    end), so sample j of every patch of channel c starting in block m lies in
+    ``[lo[c, j, m], hi[c, j, m]]``, and a row ``lo[c, j]`` is contiguous over blocks
+    (the bound loop vectorises).
     """
-    slide_lo, slide_hi = sliding_min_max(values, span)
     n_blocks = (n_starts + span - 1) // span
-    lo = np.empty((window, n_blocks))
-    hi = np.empty((window, n_blocks))
-    for j in range(window):
-        for m in range(n_blocks):
-            lo[j, m] = slide_lo[m * span + j]
-            hi[j, m] = slide_hi[m * span + j]
+    lo = np.empty((values.shape[0], window, n_blocks))
+    hi = np.empty((values.shape[0], window, n_blocks))
+    for c in range(values.shape[0]):
+        slide_lo, slide_hi = sliding_min_max(values[c], span)
+        for j in range(window):
+            for m in range(n_blocks):
+                lo[c, j, m] = slide_lo[m * span + j]
+                hi[c, j, m] = slide_hi[m * span + j]
     return lo, hi
 
 
 @njit(cache=True, nogil=True)
-def _distance(ref, q, window, weights):
-    # The reference summation order: j = 0 .. N-1, one term at a time.
-    d = 0.0
-    for j in range(window.size):
-        d += weights[j] * abs(ref[q + j] - window[j])
-    return d
+def _distance(ref, q, window, weights, c0, c1):
+    # The reference summation order: j = 0 .. N-1, one term at a time, per channel;
+    # then the channels' sums in order (0.0 + d is d exactly).
+    total = 0.0
+    for c in range(c0, c1):
+        d = 0.0
+        for j in range(window.shape[1]):
+            d += weights[j] * abs(ref[c, q + j] - window[c, j])
+        total += d
+    return total
 
 
 @njit(cache=True, nogil=True)
-def _abandons(ref, q, window, weights, order, partial, limit):
-    # Early abandoning: add the terms `order` (heaviest first) to `partial` and
-    # stop as soon as the sum is past `limit`. Inlined (numba IR), so no call costs.
-    for o in order:
-        partial += weights[o] * abs(ref[q + o] - window[o])
-        if partial > limit:
-            return True
+def _abandons(ref, q, window, weights, order, partial, limit, c0, c1):
+    # Early abandoning: add the terms `order` (heaviest first) of each channel to
+    # `partial` and stop as soon as the sum is past `limit`. Inlined (numba IR), so
+    # no call costs.
+    for c in range(c0, c1):
+        for o in order:
+            partial += weights[o] * abs(ref[c, q + o] - window[c, o])
+            if partial > limit:
+                return True
     return False
 
 
 @njit(cache=True, nogil=True)
-def _block_bounds(lo, hi, m0, m1, window, weights, rows, out):
-    # out[m - m0] = lower bound of the distance of every patch in block m, for
-    # m0 <= m < m1, from the terms j in `rows` (ascending, so the bound is <= the
-    # distance bit for bit, see the module docstring). Term by term over
+def _channel_bounds(lo, hi, m0, m1, window, weights, rows, out):
+    # out[m - m0] = lower bound of one channel's distance for every patch in block
+    # m, for m0 <= m < m1, from the terms j in `rows` (ascending, so the bound is <=
+    # the distance bit for bit, see the module docstring). Term by term over
     # contiguous rows of the envelopes, so it vectorises.
     count = m1 - m0
     for i in range(count):
@@ -220,6 +235,22 @@ def _block_bounds(lo, hi, m0, m1, window, weights, rows, out):
             gap = below if below > above else above
             gap = gap if gap > 0.0 else 0.0
             out[i] += w * gap
+
+
+@njit(cache=True, nogil=True)
+def _block_bounds(lo, hi, m0, m1, window, weights, rows, out, part, c0, c1):
+    # The bound of the channels c0 .. c1-1 together: each channel's on its own
+    # (into `part`), then added in channel order, as the distance is.
+    if c1 - c0 == 1:
+        _channel_bounds(lo[c0], hi[c0], m0, m1, window[c0], weights, rows, out)
+        return
+    count = m1 - m0
+    for i in range(count):
+        out[i] = 0.0
+    for c in range(c0, c1):
+        _channel_bounds(lo[c], hi[c], m0, m1, window[c], weights, rows, part)
+        for i in range(count):
+            out[i] += part[i]
 
 
 @njit(cache=True, nogil=True)
@@ -254,24 +285,28 @@ def _shut_out(bound, first, full, kth_d, kth_i, limit):
 
 
 @njit(cache=True, nogil=True)
-def excluded(ref, q, rule):
-    """True if lively mode's guard or band leaves patch ``q`` out (see :class:`Rule`)."""
+def excluded(ref, q, rule, c0, c1):
+    """True if lively mode's guard or band leaves patch ``q`` out in any channel ``c0 .. c1-1`` (:class:`Rule`)."""
     f = q + rule.centre
-    return rule.last_copied[f] >= rule.since or abs(ref[f] - rule.target) > rule.radius
+    for c in range(c0, c1):
+        if rule.last_copied[c, f] >= rule.since or abs(ref[c, f] - rule.target[c]) > rule.radius:
+            return True
+    return False
 
 
 @njit(cache=True, nogil=True)
-def search(ref, valid, window, terms, kind, env, rule, seed_q, k, best_d, best_i, scratch):
+def search(ref, valid, window, terms, kind, env, rule, c0, c1, seed_q, k, best_d, best_i, scratch):
     """Fill ``best_d``/``best_i`` with the k nearest patches by (distance, index).
 
-    Patch ``q`` is ``ref[q : q + N]``, a candidate when ``valid[q]`` and not
-    :func:`excluded`; its distance weighs by the terms of step kind ``kind``.
+    Patch ``q`` is ``ref[c, q : q + N]`` for the channels ``c0 .. c1-1``, a
+    candidate when ``valid[q]`` and not :func:`excluded`; its distance weighs by the
+    terms of step kind ``kind``, each channel summed on its own and then added.
     ``seed_q`` (or -1; a candidate) is tried first to give a tight bound at once.
-    Then, in index order (see the module docstring): the value band if it is
-    narrow; else coarse blocks (bounds of all computed at once), fine blocks inside
-    each surviving coarse block, the head terms (heaviest weights) of each patch of
-    a surviving fine block, the remaining terms with early abandoning, and the
-    exact distance of what is left. Returns how many were found.
+    Then, in index order (see the module docstring): the value band of channel
+    ``c0`` if it is narrow; else coarse blocks (bounds of all computed at once), fine
+    blocks inside each surviving coarse block, the head terms (heaviest weights) of
+    each patch of a surviving fine block, the remaining terms with early abandoning,
+    and the exact distance of what is left. Returns how many were found.
     """
     n_terms = terms.count[kind]
     weights = terms.weights[kind]
@@ -280,14 +315,14 @@ def search(ref, valid, window, terms, kind, env, rule, seed_q, k, best_d, best_i
     head = terms.head[kind, : min(n_terms, HEAD)]
     tail = terms.order[kind, min(n_terms, HEAD) : n_terms]
     lo_c, hi_c, lo_f, hi_f = env.lo_coarse, env.hi_coarse, env.lo_fine, env.hi_fine
-    sorted_val, sorted_pos = env.sorted_val, env.sorted_pos
+    sorted_val, sorted_pos = env.sorted_val[c0], env.sorted_pos[c0]
     span_c = env.span_coarse
     span_f = env.span_fine
     per_coarse = span_c // span_f
     n_starts = valid.size
     count = 0
     if seed_q >= 0:
-        count = _insert(best_d, best_i, count, k, _distance(ref, seed_q, window, weights), seed_q)
+        count = _insert(best_d, best_i, count, k, _distance(ref, seed_q, window, weights, c0, c1), seed_q)
     # No non-zero weight (a left part whose falloff underflows, sigma < ~0.026,
     # with alpha = 1 or in the finish): every distance is 0, no band to search;
     # the block search below then takes the lowest patches.
@@ -297,7 +332,7 @@ def search(ref, valid, window, terms, kind, env, rule, seed_q, k, best_d, best_i
         # when few reference samples do, visit just those (sorted by value).
         lead = order[0]
         limit = best_d[k - 1] * (1.0 + _MARGIN) + _TINY
-        x = window[lead]
+        x = window[c0, lead]
         radius = limit / weights[lead] * (1.0 + _BAND_MARGIN) + _BAND_MARGIN * abs(x) + _TINY
         first = np.searchsorted(sorted_val, x - radius, side="left")
         last = np.searchsorted(sorted_val, x + radius, side="right")
@@ -307,17 +342,18 @@ def search(ref, valid, window, terms, kind, env, rule, seed_q, k, best_d, best_i
                 if q < 0 or q >= n_starts or not valid[q] or q == seed_q:
                     continue
                 # Left out by lively mode's rules: tested after the cheaper bound (few get here).
-                if _abandons(ref, q, window, weights, order, 0.0, limit) or excluded(ref, q, rule):
+                if _abandons(ref, q, window, weights, order, 0.0, limit, c0, c1) or excluded(ref, q, rule, c0, c1):
                     continue
-                count = _insert(best_d, best_i, count, k, _distance(ref, q, window, weights), q)
+                count = _insert(best_d, best_i, count, k, _distance(ref, q, window, weights, c0, c1), q)
                 limit = best_d[k - 1] * (1.0 + _MARGIN) + _TINY
             return count
-    n_coarse = lo_c.shape[1]
-    n_fine = lo_f.shape[1]
+    n_coarse = lo_c.shape[2]
+    n_fine = lo_f.shape[2]
     coarse_bound = scratch[0]
     fine_bound = scratch[1]
     head_sum = scratch[2]
-    _block_bounds(lo_c, hi_c, 0, n_coarse, window, weights, rows, coarse_bound)
+    part = scratch[3]
+    _block_bounds(lo_c, hi_c, 0, n_coarse, window, weights, rows, coarse_bound, part, c0, c1)
     full = count == k
     kth_d = best_d[k - 1] if full else np.inf
     kth_i = best_i[k - 1] if full else n_starts
@@ -332,7 +368,7 @@ def search(ref, valid, window, terms, kind, env, rule, seed_q, k, best_d, best_i
         if per_coarse > 1:
             # First the heaviest rows only (a lower bound too): most coarse
             # blocks that get here are shut out by them already.
-            _block_bounds(lo_f, hi_f, m0, m1, window, weights, head, fine_bound)
+            _block_bounds(lo_f, hi_f, m0, m1, window, weights, head, fine_bound, part, c0, c1)
             open_blocks = 0
             for i in range(m1 - m0):
                 if fine_bound[i] <= limit:
@@ -340,7 +376,7 @@ def search(ref, valid, window, terms, kind, env, rule, seed_q, k, best_d, best_i
             if open_blocks == 0:
                 continue
             # Then all rows, in the reference's order (for the exact tie test).
-            _block_bounds(lo_f, hi_f, m0, m1, window, weights, rows, fine_bound)
+            _block_bounds(lo_f, hi_f, m0, m1, window, weights, rows, fine_bound, part, c0, c1)
         for mf in range(m0, m1):
             q0 = mf * span_f
             if per_coarse > 1 and _shut_out(fine_bound[mf - m0], q0, full, kth_d, kth_i, limit):
@@ -348,15 +384,24 @@ def search(ref, valid, window, terms, kind, env, rule, seed_q, k, best_d, best_i
             if kth_d == 0.0 and q0 > kth_i:
                 return count
             q1 = min(q0 + span_f, n_starts)
-            # Head sums: the heaviest terms (ascending j) of every patch of the block.
+            # Head sums: the heaviest terms (ascending j) of every patch of the block,
+            # each channel on its own, then added in channel order.
             for i in range(q1 - q0):
                 head_sum[i] = 0.0
-            for o in head:
-                w = weights[o]
-                x = window[o]
-                seg = ref[q0 + o : q1 + o]
-                for i in range(q1 - q0):
-                    head_sum[i] += w * abs(seg[i] - x)
+            for c in range(c0, c1):
+                acc = head_sum if c1 - c0 == 1 else part
+                if c1 - c0 > 1:
+                    for i in range(q1 - q0):
+                        acc[i] = 0.0
+                for o in head:
+                    w = weights[o]
+                    x = window[c, o]
+                    seg = ref[c, q0 + o : q1 + o]
+                    for i in range(q1 - q0):
+                        acc[i] += w * abs(seg[i] - x)
+                if c1 - c0 > 1:
+                    for i in range(q1 - q0):
+                        head_sum[i] += acc[i]
             # Written out here rather than in helpers: a call with array arguments
             # costs reference counting on every call, which showed per patch.
             for i in range(q1 - q0):
@@ -366,11 +411,12 @@ def search(ref, valid, window, terms, kind, env, rule, seed_q, k, best_d, best_i
                 q = q0 + i
                 if not valid[q] or q == seed_q or _shut_out(head_sum[i], q, full, kth_d, kth_i, limit):
                     continue
-                if full and _abandons(ref, q, window, weights, tail, head_sum[i], limit):
+                # head_sum holds the head terms of every channel: add the rest, heaviest first
+                if full and _abandons(ref, q, window, weights, tail, head_sum[i], limit, c0, c1):
                     continue
-                if excluded(ref, q, rule):
+                if excluded(ref, q, rule, c0, c1):
                     continue
-                count = _insert(best_d, best_i, count, k, _distance(ref, q, window, weights), q)
+                count = _insert(best_d, best_i, count, k, _distance(ref, q, window, weights, c0, c1), q)
                 full = count == k
                 if full:
                     kth_d = best_d[k - 1]
@@ -380,7 +426,7 @@ def search(ref, valid, window, terms, kind, env, rule, seed_q, k, best_d, best_i
 
 
 @njit(cache=True, nogil=True)
-def search_listed(ref, window, terms, kind, listed, rule, seed_q, k, best_d, best_i):
+def search_listed(ref, window, terms, kind, listed, rule, c0, c1, seed_q, k, best_d, best_i):
     """:func:`search` over the patches ``listed`` only (each valid; those :func:`excluded` skipped).
 
     Used for a narrow band: early abandoning, heaviest terms first, once k are known.
@@ -390,16 +436,16 @@ def search_listed(ref, window, terms, kind, listed, rule, seed_q, k, best_d, bes
     order = terms.order[kind, :n_terms]
     count = 0
     if seed_q >= 0:
-        count = _insert(best_d, best_i, count, k, _distance(ref, seed_q, window, weights), seed_q)
+        count = _insert(best_d, best_i, count, k, _distance(ref, seed_q, window, weights, c0, c1), seed_q)
     limit = best_d[k - 1] * (1.0 + _MARGIN) + _TINY if count == k else np.inf
     for q in listed:
         if q == seed_q:
             continue
-        if count == k and _abandons(ref, q, window, weights, order, 0.0, limit):
+        if count == k and _abandons(ref, q, window, weights, order, 0.0, limit, c0, c1):
             continue
-        if excluded(ref, q, rule):
+        if excluded(ref, q, rule, c0, c1):
             continue
-        count = _insert(best_d, best_i, count, k, _distance(ref, q, window, weights), q)
+        count = _insert(best_d, best_i, count, k, _distance(ref, q, window, weights, c0, c1), q)
         if count == k:
             limit = best_d[k - 1] * (1.0 + _MARGIN) + _TINY
     return count
