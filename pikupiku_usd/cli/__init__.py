@@ -18,7 +18,7 @@ from typing import Sequence
 from .. import __version__, _signals
 from ..errors import PikupikuError
 from . import batch, detail, inspect, preview
-from ._common import PROG, warnings_to_stderr
+from ._common import PROG, error_line, warnings_to_stderr
 
 #: The subcommands, in the order ``--help`` lists them; the first is the default.
 COMMANDS = (detail, inspect, preview, batch)
@@ -75,7 +75,7 @@ def _main(argv: list[str]) -> int:
         with warnings_to_stderr(args.quiet):
             return args.run(args, argv)
     except PikupikuError as exc:
-        print(f"{PROG}: error: {exc}", file=sys.stderr)
+        print(error_line(exc), file=sys.stderr)
         return 1
     except BrokenPipeError:
         # stdout's reader went away (``inspect ... | head``): stop quietly, as SIGPIPE would.

@@ -10,8 +10,14 @@ from pathlib import Path
 from typing import Iterator
 
 from .. import options as opts
+from ..errors import one_line
 
 PROG = "pikupiku-usd"
+
+
+def error_line(message: object) -> str:
+    """``pikupiku-usd: error: MESSAGE`` as the one line, of bounded length, the command prints."""
+    return one_line(f"{PROG}: error: {message}")
 
 
 def checked(parse, ok, expected: str):

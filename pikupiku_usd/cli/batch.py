@@ -9,7 +9,7 @@ import warnings
 from pathlib import Path
 
 from ..errors import OutputError, PikupikuWarning
-from ._common import PROG, Progress, add_detail_options, positive_int, run_options
+from ._common import PROG, Progress, add_detail_options, error_line, positive_int, run_options
 
 NAME = "batch"
 HELP = "detail many animation files (folders, patterns, @list.txt) on all cores or a Dask cluster"
@@ -105,7 +105,7 @@ class _Shots:
                 self.seen.add(message)
                 warnings.warn(f"{result.input}: {message}", PikupikuWarning, stacklevel=1)
         if result.error is not None:
-            self._print(f"{PROG}: error: {result.error_line()}")
+            self._print(error_line(result.error_line()))
 
 
 def run(args: argparse.Namespace, argv: list[str]) -> int:
@@ -134,17 +134,17 @@ def run(args: argparse.Namespace, argv: list[str]) -> int:
         return 128 + getattr(exc, "signum", signal.SIGINT)
     finally:
         progress.close()
-    if args.report:
+    if not args.quiet:
+        print(summary.text(), file=sys.stderr)
+    if args.report:  # a report that cannot be written is the run's last line
         from ..results import write_json
 
         write_json(args.report, summary.as_dict())
-    if not args.quiet:
-        print(summary.text(), file=sys.stderr)
     failed = summary.count("failed")
     if failed:
         print(
-            f"{PROG}: error: {failed} of {len(summary.results)} shot(s) failed ({summary.count('done')} done, "
-            f"{summary.count('skipped')} skipped); see the lines above",
+            error_line(f"{failed} of {len(summary.results)} shot(s) failed ({summary.count('done')} done, "
+                       f"{summary.count('skipped')} skipped); see the lines above"),
             file=sys.stderr,
         )
         return 1
