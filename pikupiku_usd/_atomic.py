@@ -9,6 +9,11 @@ is its own transaction. Either way a failure or a stopping signal at any moment
 leaves no temporary file and no target touched, and the renames run with the
 stopping signals held back (:func:`pikupiku_usd._signals.deferred`); if one of them
 fails, the targets already replaced get their previous content back.
+
+A fault of the machine while a writer writes (a full disk, a file-size limit, a
+read-only folder: an ``OSError`` in the block) becomes the one-line
+:class:`OutputError` of :func:`pikupiku_usd._write_faults.write_error`, naming the
+target; an error that names a temporary file names its target instead.
 """
 
 from __future__ import annotations
@@ -23,7 +28,8 @@ from pathlib import Path
 from typing import Iterator
 
 from ._signals import deferred, pending
-from .errors import OutputError
+from ._write_faults import write_error
+from .errors import OutputError, PikupikuError
 
 
 def same_file(a: str | os.PathLike, b: str | os.PathLike) -> bool:
@@ -130,9 +136,7 @@ class _Transaction:
         try:
             tmp = _create_beside(target)
         except OSError as exc:
-            raise OutputError(
-                f"{target}: cannot create a file in {target.parent} ({exc.strerror}); choose a writable output folder"
-            ) from None
+            raise write_error(target, exc, doing=f"cannot create a file in {target.parent}") from None
         # what open(target, "w") would leave: the existing file's mode, else the new file's
         # (0o666 less the umask); writers may replace the temporary file with one of their own
         try:
@@ -166,18 +170,16 @@ def _commit(staged: list[_Staged]) -> None:
             try:
                 backups.append(_backup(s.target))
             except OSError as exc:
-                raise OutputError(
-                    f"{s.target}: cannot keep the existing file while it is replaced ({getattr(exc, 'strerror', exc)}); "
-                    "check the output folder's permissions and free space; nothing was written"
+                raise write_error(
+                    s.target, exc, doing="cannot keep the existing file while it is replaced", after="; nothing was written"
                 ) from None
         for s, backup in zip(staged, backups):
             try:
                 os.chmod(s.tmp, s.mode)
                 os.replace(s.tmp, s.target)
             except OSError as exc:
-                raise OutputError(
-                    f"{s.target}: cannot replace the output file ({exc.strerror}); check its permissions; "
-                    f"nothing was written{_roll_back(done, keep)}"
+                raise write_error(
+                    s.target, exc, doing="cannot replace the output file", after=f"; nothing was written{_roll_back(done, keep)}"
                 ) from None
             done.append((s.target, backup))
         if pending() is not None:  # stopped while the files were moved into place: undo, then stop
@@ -244,15 +246,54 @@ def output_transaction() -> Iterator[None]:
 
 
 @contextlib.contextmanager
+def writing(target: str | os.PathLike) -> Iterator[None]:
+    """Turn an ``OSError`` in the block into the :class:`OutputError` for writing ``target``.
+
+    :func:`atomic_output` does this for its one target; a writer of several files
+    (:func:`atomic_outputs`) says which one it is writing with this.
+    """
+    try:
+        yield
+    except OSError as exc:
+        raise write_error(target, exc) from None
+
+
+@contextlib.contextmanager
+def _faults_named(pairs: list[tuple[Path, Path]]) -> Iterator[None]:
+    """While a writer fills the temporary files of ``pairs`` (temporary, target): errors name the targets.
+
+    An ``OSError`` becomes the write error of the target whose temporary file it names
+    (else of the first); a project error's text that names a temporary file (a
+    library's message about the file it was given) names the target instead.
+    """
+    try:
+        yield
+    except OSError as exc:
+        named = [target for tmp, target in pairs if exc.filename is not None and os.fspath(exc.filename) == os.fspath(tmp)]
+        raise write_error((named or [pairs[0][1]])[0], exc) from None
+    except PikupikuError as exc:
+        text = str(exc)
+        for tmp, target in pairs:
+            text = text.replace(os.fspath(tmp), os.fspath(target))
+        if text == str(exc):
+            raise
+        raise type(exc)(text).with_traceback(exc.__traceback__) from exc.__cause__
+
+
+@contextlib.contextmanager
 def atomic_output(target: str | os.PathLike) -> Iterator[Path]:
     """Yield a temporary path beside ``target``; on success it becomes ``target``.
 
     The temporary file keeps the target's suffix (USD and glTF writers pick the
-    encoding from it). On any exception it is removed and ``target`` is untouched.
-    Inside :func:`output_transaction` the rename waits for the transaction's end.
+    encoding from it). On any exception it is removed and ``target`` is untouched;
+    an ``OSError`` (a full disk, a file-size limit) becomes the one-line
+    :class:`OutputError` naming ``target``. Inside :func:`output_transaction` the
+    rename waits for the transaction's end.
     """
     with output_transaction():
-        yield _ACTIVE.get().stage(Path(target))
+        tmp = _ACTIVE.get().stage(Path(target))
+        with _faults_named([(tmp, Path(target))]):
+            yield tmp
 
 
 @contextlib.contextmanager
@@ -260,8 +301,11 @@ def atomic_outputs(targets: "list[str | os.PathLike]") -> Iterator[list[Path]]:
     """Like :func:`atomic_output` for several files that belong together (``.gltf`` + ``.bin``).
 
     All temporaries are written first; only when the block succeeds are they moved
-    into place, so a failure leaves none of the targets half written.
+    into place, so a failure leaves none of the targets half written. Wrap each
+    file's writing in :func:`writing` so that a fault names the file it concerns.
     """
     with output_transaction():
         txn = _ACTIVE.get()
-        yield [txn.stage(Path(t)) for t in targets]
+        temporaries = [txn.stage(Path(t)) for t in targets]
+        with _faults_named(list(zip(temporaries, map(Path, targets)))):
+            yield temporaries

@@ -133,7 +133,7 @@ def test_replace_failure_midway_restores_what_was_replaced(tmp_path, monkeypatch
         real_replace(src, dst)
 
     monkeypatch.setattr(os, "replace", replace)
-    with pytest.raises(OutputError, match=r"c\.json: cannot replace the output file \(Permission denied\).*nothing was written"):
+    with pytest.raises(OutputError, match=r"c\.json: cannot replace the output file \(permission denied\); .*; nothing was written"):
         with output_transaction():
             for target in (old, new, third):
                 with atomic_output(target) as tmp:
@@ -151,7 +151,7 @@ def test_replace_failure_outside_a_transaction(tmp_path, monkeypatch):
         raise OSError(28, "No space left on device")
 
     monkeypatch.setattr(os, "replace", replace)
-    with pytest.raises(OutputError, match=r"out\.glb: cannot replace the output file \(No space left on device\)"):
+    with pytest.raises(OutputError, match=r"out\.glb: cannot replace the output file \(no space left on device\); free space or choose another folder"):
         with atomic_output(target) as tmp:
             tmp.write_bytes(b"new")
     assert names(tmp_path) == ["out.glb"] and target.read_bytes() == b"previous"

@@ -17,7 +17,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from .._atomic import atomic_outputs, check_output_path
+from .._atomic import atomic_outputs, check_output_path, writing
 from ..errors import OutputError
 from ..model import BlendshapeAnimation
 from . import ADAPTERS, PROVENANCE_KEY
@@ -90,10 +90,9 @@ def _refuse_overwriting_resources(doc: GltfDocument, targets: list[Path]) -> Non
 
 
 def _write_file(tmp: Path, data: bytes, target: Path) -> None:
-    try:
+    with writing(target):
         tmp.write_bytes(data)
-    except OSError as exc:
-        raise OutputError(f"{target}: cannot write ({exc.strerror}); check free space and permissions") from exc
+
 
 def _record_provenance(gltf: dict, provenance: dict) -> None:
     asset = gltf.setdefault("asset", {"version": "2.0"})

@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any, Callable, Iterator, Mapping
 
 from .. import __version__, formats
+from .._write_faults import write_error
 from ..errors import PikupikuError, PikupikuWarning
 from ..mapping import FacsMap
 from .shot import RunOptions, detail_file
@@ -218,7 +219,10 @@ def run_shot(task: Task, collect: Callable[[], contextlib.AbstractContextManager
             expected = expected_provenance(shot, task.facs_map, task.options, task.digests) if task.skip_existing else None
             if expected is not None and _up_to_date(shot.output, expected):
                 return ShotResult(shot.input, shot.output, SKIPPED, seconds=time.perf_counter() - started)
-            shot.output.parent.mkdir(parents=True, exist_ok=True)
+            try:
+                shot.output.parent.mkdir(parents=True, exist_ok=True)
+            except OSError as exc:
+                raise write_error(exc.filename or shot.output.parent, exc, doing="cannot create the output folder") from None
             summary = detail_file(
                 shot.input, shot.output, task.facs_map, task.options,
                 argv=list(task.argv) if task.argv is not None else None, library=_library(task),
