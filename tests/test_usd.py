@@ -1026,7 +1026,7 @@ def test_a_failed_rename_is_an_output_error_and_leaves_nothing(tmp_path, monkeyp
         raise PermissionError(13, "Permission denied")
 
     monkeypatch.setattr(os, "replace", replace)
-    with pytest.raises(OutputError, match=r"out\.usda: cannot replace the output file \(Permission denied\)"):
+    with pytest.raises(OutputError, match=r"out\.usda: cannot replace the output file \(permission denied\); choose a writable folder"):
         usd.write(target, anims, source=src, provenance=PROVENANCE)
     assert sorted(p.name for p in tmp_path.iterdir()) == before and target.read_bytes() == b"previous output"
 

@@ -34,11 +34,20 @@ _TF_DIAGNOSTIC = re.compile(r"Error in '.*?' at line \d+ in file .*? : '(.*?)'\s
 _ADDRESS = re.compile(r"\s*<0x[0-9a-fA-F]+>")
 
 
-def tf_message(exc: Tf.ErrorException) -> str:
-    """The messages of a ``Tf.ErrorException`` on one line, without pxr's C++ source locations."""
+def tf_messages(exc: Tf.ErrorException) -> list[str]:
+    """The distinct messages of a ``Tf.ErrorException``, once each, without pxr's C++ source locations.
+
+    usd-core repeats a message for every buffer it fails to write: a full disk gives
+    thousands of the same two lines, which come out once each here.
+    """
     text = str(exc)
     messages = [" ".join(m.split()) for m in _TF_DIAGNOSTIC.findall(text)]
-    return "; ".join(messages) if messages else " ".join(text.split())
+    return list(dict.fromkeys(messages)) if messages else [" ".join(text.split())]
+
+
+def tf_message(exc: Tf.ErrorException) -> str:
+    """The distinct messages of a ``Tf.ErrorException`` on one line (:func:`tf_messages`)."""
+    return "; ".join(tf_messages(exc))
 
 
 @contextlib.contextmanager

@@ -11,10 +11,11 @@ from pathlib import Path
 from typing import Any, Mapping, Sequence
 
 from .._atomic import atomic_output, same_file
+from .._write_faults import errno_in, write_error
 from ..errors import OutputError
 from ..model import BlendshapeAnimation
 from . import PROVENANCE_KEY
-from ._usd_stage import Sdf, Tf, Usd, UsdSkel, UsdUtils, Vt, blend_shapes, check_asset_path, reading, tf_message
+from ._usd_stage import Sdf, Tf, Usd, UsdSkel, UsdUtils, Vt, blend_shapes, check_asset_path, reading, tf_messages
 
 #: root-layer metadata copied from the input onto the output, when authored
 COPIED_METADATA = (
@@ -157,12 +158,21 @@ def _build_layer(
     return layer
 
 
+def _cannot_write(target: Path, what: str, exc: Tf.ErrorException) -> OutputError:
+    """usd-core's failure to write ``target``: a fault of the machine as its one line, else its messages once each."""
+    messages = tf_messages(exc)
+    code = errno_in(messages)
+    if code is not None:
+        return write_error(target, code)
+    return OutputError(f"{target}: cannot write {what} ({'; '.join(messages)}); check the output path")
+
+
 def _export(layer: Sdf.Layer, tmp: Path, target: Path) -> None:
     args = {"format": "usdc"} if target.suffix.lower() == ".usd" else {}
     try:
         ok = layer.Export(str(tmp), args=args)
     except Tf.ErrorException as exc:
-        raise OutputError(f"{target}: cannot write the USD layer ({tf_message(exc)}); check the output path") from exc
+        raise _cannot_write(target, "the USD layer", exc) from None
     if not ok:
         raise OutputError(f"{target}: cannot write the USD layer; check the output path and free space")
 
@@ -182,12 +192,37 @@ def _package_usdz(layer: Sdf.Layer, tmp: Path, target: Path) -> None:
         try:
             ok = UsdUtils.CreateNewUsdzPackage(Sdf.AssetPath(str(inner)), str(tmp))
         except Tf.ErrorException as exc:
-            raise OutputError(f"{target}: cannot write the USDZ package ({tf_message(exc)}); check the output path") from exc
+            raise _cannot_write(target, "the USDZ package", exc) from None
         if not ok or not tmp.is_file():
             raise OutputError(f"{target}: cannot write the USDZ package; check the output path and free space")
+        if _cut_short(tmp):
+            _raise_write_fault(tmp, inner.stat().st_size)
+            raise OutputError(f"{target}: the USDZ package ends before its zip directory; this is a bug, please report it")
         _fix_zip_times(tmp)
     finally:
         shutil.rmtree(folder, ignore_errors=True)
+
+
+def _cut_short(path: Path) -> bool:
+    """Whether a zip ends anywhere but right after its end-of-directory record (which USD writes last)."""
+    data = path.read_bytes()
+    end = data.rfind(b"PK\x05\x06")
+    return end < 0 or len(data) < end + 22 or end + 22 + struct.unpack_from("<H", data, end + 20)[0] != len(data)
+
+
+def _raise_write_fault(path: Path, size: int) -> None:
+    """Raise the ``OSError`` that stops ``size`` more bytes being written to ``path``, if any.
+
+    usd-core's packager reports success when its writes fail (a full disk, the
+    file-size limit) and leaves the package cut short: writing what it could not
+    shows why. The file is a temporary one, removed with the failure.
+    """
+    chunk = bytes(min(size, 1 << 20))
+    with open(path, "ab") as stream:
+        for _ in range(0, size, len(chunk) or 1):
+            stream.write(chunk)
+        stream.flush()
+        os.fsync(stream.fileno())
 
 
 def _fix_zip_times(path: Path) -> None:
