@@ -18,7 +18,7 @@ from typing import Callable, Sequence
 import numpy as np
 
 from .. import formats
-from .._atomic import atomic_outputs, check_output_path
+from .._atomic import atomic_outputs, check_output_path, writing
 from ..errors import InputError, OutputError
 from .. import model
 from ..model import BlendshapeAnimation
@@ -215,8 +215,9 @@ def write_preview(
                 progress(done, total)
         rendered.append((frames, rate))
     with atomic_outputs(targets) as temporaries:
-        for tmp, (frames, rate) in zip(temporaries, rendered):
-            ENCODERS[suffix](tmp, frames, rate)
+        for tmp, target, (frames, rate) in zip(temporaries, targets, rendered):
+            with writing(target):
+                ENCODERS[suffix](tmp, frames, rate)
     return targets
 
 

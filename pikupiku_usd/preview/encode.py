@@ -6,18 +6,27 @@ of the picture keep the same bytes from frame to frame), and runs of identical f
 one frame whose duration is their sum. GIF delays are whole hundredths of a second; each frame's
 delay is the difference of its rounded start and end times, so the total duration stays exact.
 
-MP4: H.264 (``libx264``, ``yuv420p``) through ``imageio-ffmpeg``, which ships its own ffmpeg;
-an odd frame height or width is padded by one row or column of the edge pixels.
+MP4: H.264 (``libx264``, ``yuv420p``) by the ffmpeg that ``imageio-ffmpeg`` ships, run here so
+that its exit status and its log are ours to read: a full disk or a file-size limit that stops
+it is an ``OSError`` like any writer's, and its log does not reach the terminal. An odd frame
+height or width is padded by one row or column of the edge pixels.
 """
 
 from __future__ import annotations
 
+import contextlib
+import errno
 import os
+import signal
+import subprocess
+import threading
+from fractions import Fraction
 from pathlib import Path
 from typing import Sequence
 
 import numpy as np
 
+from .._write_faults import errno_in
 from ..errors import OutputError
 
 #: frames sampled (evenly spaced) to choose the GIF palette
@@ -92,8 +101,19 @@ def write_gif(path: str | os.PathLike, frames: Sequence[np.ndarray], fps: float)
     )
 
 
+#: how ffmpeg encodes: H.264 at a fixed quality, one thread, and nothing that varies from run to run
+_H264 = ("-vcodec", "libx264", "-pix_fmt", "yuv420p", "-crf", "20", "-threads", "1", "-map_metadata", "-1",
+         "-fflags", "+bitexact", "-flags:v", "+bitexact")
+#: the end of ffmpeg's log kept for an error message (bytes)
+_LOG_KEPT = 1 << 14
+
+
 def write_mp4(path: str | os.PathLike, frames: Sequence[np.ndarray], fps: float) -> None:
-    """Write ``frames`` as an H.264 MP4 at ``fps`` (needs the ``[video]`` extra)."""
+    """Write ``frames`` as an H.264 MP4 at ``fps`` (needs the ``[video]`` extra).
+
+    Raises ``OSError`` when ffmpeg stops on a fault of the machine (a full disk: the
+    errno its log names; the file-size limit: ``EFBIG``), :class:`OutputError` otherwise.
+    """
     try:
         import imageio_ffmpeg
     except ImportError:
@@ -103,19 +123,55 @@ def write_mp4(path: str | os.PathLike, frames: Sequence[np.ndarray], fps: float)
         ) from None
     height, width = frames[0].shape[:2]
     pad = ((0, height % 2), (0, width % 2), (0, 0))
-    writer = imageio_ffmpeg.write_frames(
-        str(path), (width + width % 2, height + height % 2), fps=fps, codec="libx264", pix_fmt_in="rgb24",
-        pix_fmt_out="yuv420p", macro_block_size=1, quality=None, ffmpeg_log_level="error",
-        output_params=["-crf", "20", "-threads", "1", "-map_metadata", "-1", "-fflags", "+bitexact", "-flags:v", "+bitexact"],
-    )
+    command = [
+        imageio_ffmpeg.get_ffmpeg_exe(), "-y", "-f", "rawvideo", "-vcodec", "rawvideo",
+        "-s", f"{width + width % 2}x{height + height % 2}", "-pix_fmt", "rgb24", "-r", str(Fraction(fps).limit_denominator()),
+        "-i", "-", "-an", *_H264, "-v", "error", os.fspath(path),
+    ]
+    # its own process group: Ctrl-C stops this process, which stops ffmpeg and removes the file
+    ffmpeg = subprocess.Popen(command, stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, process_group=0)
+    log = bytearray()
+    reader = threading.Thread(target=_drain, args=(ffmpeg.stderr, log), daemon=True)
+    reader.start()
     try:
-        writer.send(None)
-        for frame in frames:
-            writer.send(np.ascontiguousarray(np.pad(frame, pad, mode="edge")))
-    except (OSError, RuntimeError) as exc:
-        raise OutputError(f"{path}: ffmpeg could not write the MP4 ({exc}); write a .gif instead") from exc
+        try:
+            for frame in frames:
+                ffmpeg.stdin.write(np.ascontiguousarray(np.pad(frame, pad, mode="edge")))
+            ffmpeg.stdin.close()
+        except BrokenPipeError:  # ffmpeg stopped early: its status and log say why
+            pass
+        ffmpeg.wait()
+    except BaseException:
+        ffmpeg.kill()
+        ffmpeg.wait()
+        raise
     finally:
-        writer.close()
+        reader.join()
+        with contextlib.suppress(BrokenPipeError):  # ffmpeg has stopped reading
+            ffmpeg.stdin.close()
+    if ffmpeg.returncode != 0:
+        raise _failure(path, ffmpeg.returncode, log.decode("utf-8", "replace"))
+
+
+def _drain(stream, log: bytearray) -> None:
+    """Read ffmpeg's log to its end, keeping the last :data:`_LOG_KEPT` bytes."""
+    with stream:
+        while chunk := stream.read(4096):
+            log.extend(chunk)
+            del log[:-_LOG_KEPT]
+
+
+def _failure(path: str | os.PathLike, status: int, log: str) -> Exception:
+    """Why ffmpeg failed: a fault of the machine as an ``OSError``, anything else as an OutputError."""
+    lines = [" ".join(line.split()) for line in log.splitlines() if line.strip()]
+    if status == -getattr(signal, "SIGXFSZ", 0):  # the file-size limit, by its signal's default action
+        code = errno.EFBIG
+    else:
+        code = errno_in(lines)
+    if code is not None:
+        return OSError(code, os.strerror(code))
+    said = f": {'; '.join(dict.fromkeys(lines))}" if lines else ""
+    return OutputError(f"{path}: ffmpeg could not write the MP4 (exit status {status}{said}); write a .gif instead")
 
 
 #: output suffix -> writer
