@@ -10,6 +10,10 @@ process was started with ignored (``nohup``, a background job) stays ignored.
 of temporary files); a signal that arrives meanwhile is delivered when the block
 ends, as the ``Interrupted`` exception at that point, and :func:`pending` tells the
 block it came.
+
+:func:`ignore_file_size_signal` keeps SIGXFSZ ignored, as CPython starts, so that a
+write past the file-size limit (``ulimit -f``) fails with ``EFBIG`` (reported as one
+line, its temporary file removed) instead of killing the process.
 """
 
 from __future__ import annotations
@@ -64,7 +68,7 @@ def _replaceable(handler: object) -> bool:
 
 
 def install() -> None:
-    """Make SIGINT, SIGTERM and SIGHUP raise :class:`Interrupted` in the main thread.
+    """Make SIGINT, SIGTERM and SIGHUP raise :class:`Interrupted` in the main thread; keep SIGXFSZ ignored.
 
     A signal that is ignored, or handled by a handler someone else installed, is
     left alone. Does nothing outside the main thread (Python handles signals there).
@@ -74,6 +78,20 @@ def install() -> None:
     for signum in SIGNALS:
         if _replaceable(signal.getsignal(signum)):
             signal.signal(signum, _handle)
+    ignore_file_size_signal()
+
+
+def ignore_file_size_signal() -> None:
+    """Ignore SIGXFSZ if its default action (to stop the process, leaving files behind) is in force.
+
+    CPython ignores it at start, but an interpreter embedded in an application, or a
+    library, may have restored the default. A handler someone installed is kept (the
+    write fails with ``EFBIG`` all the same). Main thread only (Python's rule for signals).
+    """
+    if not hasattr(signal, "SIGXFSZ") or threading.current_thread() is not threading.main_thread():
+        return
+    if signal.getsignal(signal.SIGXFSZ) == signal.SIG_DFL:
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
 
 
 def pending() -> int | None:

@@ -117,6 +117,7 @@ def _worker_environment() -> Iterator[None]:
 
 def _pool_init() -> None:
     _ignore_stopping_signals()
+    _signals.ignore_file_size_signal()  # past the file-size limit a shot fails with EFBIG; the worker lives
     warm_up()
 
 
