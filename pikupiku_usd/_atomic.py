@@ -28,7 +28,7 @@ from pathlib import Path
 from typing import Iterator
 
 from ._signals import deferred, pending
-from ._write_faults import write_error
+from ._write_faults import unwritable, write_error
 from .errors import OutputError, PikupikuError
 
 
@@ -55,7 +55,7 @@ def check_output_path(input_path: str | os.PathLike, output_path: str | os.PathL
     if not folder.is_dir():
         raise OutputError(f"{out}: output folder {folder} does not exist; create it or choose another output path")
     if not os.access(folder, os.W_OK | os.X_OK):
-        raise OutputError(f"{out}: output folder {folder} is not writable; choose a writable output folder")
+        raise OutputError(f"{out}: output folder {folder} is not writable ({unwritable(folder)}); choose a writable output folder")
     if out.is_dir():
         raise OutputError(f"{out}: output path is a folder; give a file name")
     return out

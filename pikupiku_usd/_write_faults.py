@@ -61,6 +61,15 @@ def write_error(target: os.PathLike | str, fault: OSError | int, *, doing: str =
     return OutputError(f"{os.fspath(target)}: {doing} ({reason(code, text)}); {fix}{after}")
 
 
+def unwritable(folder: os.PathLike | str) -> str:
+    """Why a folder ``os.access`` calls unwritable cannot be written, in the error line's words."""
+    try:
+        read_only = bool(os.statvfs(folder).f_flag & os.ST_RDONLY)
+    except (OSError, AttributeError):  # no statvfs (Windows)
+        read_only = False
+    return reason(errno.EROFS if read_only else errno.EACCES)
+
+
 def errno_in(messages: Iterable[str]) -> int | None:
     """The first write fault (errno of :data:`FAULTS`) a library's messages name by its ``strerror`` text."""
     names = {os.strerror(code).lower(): code for code in FAULTS}

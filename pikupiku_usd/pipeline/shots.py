@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Sequence
 
 from .. import formats
+from .._write_faults import unwritable
 from ..errors import InputError, OutputError
 
 _GLOB_CHARACTERS = frozenset("*?[")
@@ -123,7 +124,7 @@ def _check_out_dir(out_dir: Path) -> None:
     while not existing.exists():
         existing = existing.parent
     if not existing.is_dir() or not os.access(existing, os.W_OK | os.X_OK):
-        raise OutputError(f"{out_dir}: cannot write in {existing}; choose a writable --out-dir")
+        raise OutputError(f"{out_dir}: cannot write in {existing} ({unwritable(existing)}); choose a writable --out-dir")
 
 
 def plan_shots(inputs: Sequence[str | os.PathLike], out_dir: str | os.PathLike, *, suffix: str = "") -> list[Shot]:
