@@ -24,7 +24,8 @@ def openface_csv(path: Path, frames: int = 400, fps: float = 30.0, seed: int = 7
     return path
 
 
-def blocked_stage(path: Path) -> Path:
+def blocked_stage(path: Path, *, mesh: bool = False) -> Path:
+    """A blocked SkelAnimation of 81 frames (30 fps) of CHANNELS; with ``mesh``, a quad they deform."""
     keys = {
         0: [0.0, 0.0, 0.0],
         15: [0.6, 0.8, 0.0],
@@ -32,7 +33,7 @@ def blocked_stage(path: Path) -> Path:
         80: [0.0, 0.0, 0.0],
     }
     spec = AnimSpec(path="/Root/Skel/Anim", blend_shapes=CHANNELS, samples=sparse_samples(keys))
-    return write_stage(path, animations=[spec], time_codes_per_second=30, frames_per_second=30)
+    return write_stage(path, animations=[spec], time_codes_per_second=30, frames_per_second=30, mesh=mesh)
 
 
 MAP = """\
