@@ -122,13 +122,27 @@ def check_families(source: str | os.PathLike, path: str | os.PathLike) -> None:
         )
 
 
+def check_variant(path: str | os.PathLike) -> None:
+    """Refuse the review variant (``write(..., variant=True)``) for an output that is not USD."""
+    family = family_of(path, error=OutputError)
+    if family != "USD":
+        raise OutputError(
+            f"{path}: --variant authors a USD variant set and a {family} file has none; "
+            f"write a USD output ({', '.join(e for e, (f, _) in ADAPTERS.items() if f == 'USD')}) or leave out --variant"
+        )
+
+
 def write(path: str | os.PathLike, animations: Sequence[BlendshapeAnimation], *, source: str | os.PathLike, **options: Any) -> None:
     """Write ``animations`` (as read from ``source``, with new weights) to a new file ``path``.
 
     ``options`` are the adapters' keyword arguments: ``provenance`` (a JSON-compatible
-    mapping recorded in the output), ``flatten`` (USD: one self-contained stage) and
-    ``allow_external_uris`` (glTF: as in :func:`read`; ignored for USD).
+    mapping recorded in the output), ``flatten`` (USD: one self-contained stage),
+    ``variant`` (USD: the review variant set, refused for glTF by :func:`check_variant`)
+    and ``allow_external_uris`` (glTF: as in :func:`read`; ignored for USD).
     """
     check_families(source, path)
+    if options.pop("variant", False):
+        check_variant(path)
+        options["variant"] = True
     options.update(_uri_options(path, bool(options.pop("allow_external_uris", False))))
     _adapter(path, error=OutputError).write(path, animations, source=source, **options)

@@ -66,6 +66,12 @@ newline) cannot be sublayered or flattened in: an :class:`~pikupiku_usd.errors.O
 says to rename it; a name that is not UTF-8 cannot be opened at all.
 The encoding follows the output's extension: ``.usda`` text, ``.usdc`` and
 ``.usd`` binary (crate), ``.usdz`` a package holding one ``.usdc``.
+
+``variant=True`` (``--variant``) adds the review variant set ``pikupiku``
+(``blocked`` | ``detailed``, detailed selected) to the root prim of each animation,
+in the layer output and in the flattened one; the layer output then references the
+input's root prims instead of sublayering it, because a sublayer's opinions would
+beat the variant (the module ``_usd_variant`` says how and why).
 """
 
 from __future__ import annotations
@@ -153,6 +159,7 @@ def write(
     source: str | os.PathLike,
     provenance: Mapping[str, Any],
     flatten: bool = False,
+    variant: bool = False,
     **_: Any,
 ) -> None:
     """Write detailed animations as a new USD layer over ``source``.
@@ -174,14 +181,20 @@ def write(
     flatten : bool
         Write one self-contained flattened stage instead of a layer that
         sublayers ``source``.
+    variant : bool
+        Author the review variant set ``pikupiku`` (``blocked``: the input's weights,
+        ``detailed``: these, selected) on the root prim of each animation; the layer
+        output then references the input's root prims instead of sublayering it
+        (see the module ``_usd_variant`` for why).
 
     Raises
     ------
     OutputError
         The output is the input, its folder is missing or not writable, the
         extension is not a USD one, ``.usdz`` without ``flatten``, the animations
-        do not match ``source``, USD cannot refer to ``source`` by its name, or
-        writing fails (no partial file is left).
+        do not match ``source``, USD cannot refer to ``source`` by its name,
+        ``variant`` without ``flatten`` on an input whose root prims target each
+        other, or writing fails (no partial file is left).
     InputError
         ``source`` cannot be opened or read.
     """
@@ -197,4 +210,4 @@ def write(
     path_text(target, error=OutputError, role="output")
     # USD's warnings about the source were reported when it was read: keep them off stderr.
     with usd_diagnostics(source, report=False), memory_budget(source):
-        write_file(target, source, open_stage(source), animations, provenance, flatten)
+        write_file(target, source, open_stage(source), animations, provenance, flatten, variant)
