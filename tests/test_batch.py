@@ -227,6 +227,29 @@ def test_skip_existing_redoes_only_what_changed(capsys, farm):
     assert "1 done, 0 failed, 3 skipped" in err
 
 
+def test_variant_in_a_batch_and_skip_existing_sees_it(capsys, farm):
+    from pxr import Usd
+
+    shutil.copy(SAMPLE_GLB, farm / "shots" / "seq2" / "face.glb")
+    args = ["batch", "shots", "--out-dir", "out", "--map", "map.yaml", "--jobs", "1", "--skip-existing",
+            "--allow-missing-reference"]
+    code, _, err = run(capsys, *args, "--variant")
+    assert code == 1 and "3 done, 1 failed, 0 skipped" in err  # the glTF shot: a variant is for USD
+    (line, _) = error_lines(err)
+    assert line.startswith("pikupiku-usd: error: shots/seq2/face.glb: ") and "--variant" in line and "glTF" in line
+    assert not (farm / "out/seq2/face.glb").exists()
+    for rel in ("seq1/a.usda", "seq1/b.usda", "seq2/a.usda"):
+        stage = Usd.Stage.Open(str(farm / "out" / rel))
+        assert stage.GetPrimAtPath("/Root").GetVariantSets().GetVariantSet("pikupiku").GetVariantSelection() == "detailed", rel
+    (farm / "shots/seq2/face.glb").unlink()
+    code, _, err = run(capsys, *args, "--variant")
+    assert code == 0 and "0 done, 0 failed, 3 skipped" in err
+    code, _, err = run(capsys, *args)  # the outputs record --variant: without it they are redone
+    assert code == 0 and "3 done, 0 failed, 0 skipped" in err
+    stage = Usd.Stage.Open(str(farm / "out/seq1/a.usda"))
+    assert not stage.GetPrimAtPath("/Root").GetVariantSets().GetNames()
+
+
 # --- Ctrl-C -----------------------------------------------------------------------------------
 
 

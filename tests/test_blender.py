@@ -140,6 +140,23 @@ def test_blender_imports_the_detailed_sample(detailed_samples, tmp_path, suffix)
             assert [track for track, _ in obj["nla"]] == [_gltf_animation_name(anim)]
 
 
+@pytest.mark.parametrize("flatten", [False, True], ids=["layer", "flattened"])
+def test_blender_imports_the_review_variant_as_detailed(tmp_path, flatten):
+    """A --variant output opens in Blender's USD importer with its default selection, detailed."""
+    _blender_python()
+    out = tmp_path / "review.usda"
+    assert main([str(SAMPLES / "blocked_emotions.usda"), str(out), "--map", str(MAP), "--quiet", "--variant",
+                 *(["--flatten"] if flatten else [])]) == 0
+    animations = formats.read(out)
+    fps = animations[0].fps
+    report = blender_import(out, tmp_path, fps)
+    assert check_fcurves(report, animations, fps) == sum(len(a.channels) for a in animations)
+    blocked = {a.name: a for a in formats.read(SAMPLES / "blocked_emotions.usda")}
+    for anim in animations:
+        check_evaluated(_object_for(report, anim), anim, fps)
+    assert max(np.abs(a.weights - blocked[a.name].weights).max() for a in animations) > 1e-3, "Blender shows the blocked side"
+
+
 def _detail(blocked: Path, detailed: Path) -> None:
     """Detail with the CLI of the Blender venv when it has one (the project on Python 3.13), else in-process."""
     script = _blender_python().parent / "pikupiku-usd"

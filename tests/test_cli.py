@@ -165,6 +165,37 @@ def test_a_failed_plot_writes_nothing(capsys, tmp_path):
     assert not out.exists() and not (tmp_path / "p.png").exists()
 
 
+@pytest.mark.parametrize("name", ["out.glb", "out.gltf"])
+def test_variant_with_a_gltf_output_is_a_usage_error(capsys, tmp_path, map_file, name):
+    src = Path(__file__).resolve().parents[1] / "sample_assets" / "blocked_emotions.glb"
+    code, _, err = run(capsys, src, tmp_path / name, "--map", map_file, "--variant")
+    assert code == 2 and err.startswith("usage: pikupiku-usd detail ")
+    assert f"pikupiku-usd detail: error: --variant is for USD outputs (a USD variant set); {tmp_path / name} is glTF" in err
+    assert "Traceback" not in err and not (tmp_path / name).exists()
+
+
+def test_variant_is_authored_and_recorded_in_the_provenance(capsys, tmp_path):
+    from pxr import Usd
+
+    from builders import MAP as PIPELINE_MAP, blocked_stage, openface_csv
+    from pikupiku_usd import formats
+
+    openface_csv(tmp_path / "ref.csv")
+    (tmp_path / "map.yaml").write_text(PIPELINE_MAP)
+    src = blocked_stage(tmp_path / "blocked.usda")
+    for flags, name in (([], "plain.usda"), (["--variant"], "variant.usda"), (["--variant", "--flatten"], "flat.usdc")):
+        code, _, err = run(capsys, src, tmp_path / name, "--map", tmp_path / "map.yaml", "-q", *flags)
+        assert code == 0, err
+        record = formats.read_provenance(tmp_path / name)
+        assert record["run"]["variant"] is bool(flags) and record["run"]["flatten"] is ("--flatten" in flags)
+        stage = Usd.Stage.Open(str(tmp_path / name))
+        has_set = stage.GetPrimAtPath("/Root").GetVariantSets().HasVariantSet("pikupiku")
+        assert has_set is bool(flags), name
+    # the detailed selection holds what the plain run wrote
+    (plain,), (variant,), (flat,) = (formats.read(tmp_path / n) for n in ("plain.usda", "variant.usda", "flat.usdc"))
+    assert (variant.weights == plain.weights).all() and (flat.weights == plain.weights).all()
+
+
 def test_console_script_is_installed_and_reports_errors():
     exe = shutil.which("pikupiku-usd")
     if exe is None:

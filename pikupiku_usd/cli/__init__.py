@@ -18,7 +18,7 @@ from typing import Sequence
 from .. import __version__, _signals
 from ..errors import PikupikuError
 from . import batch, detail, inspect, preview
-from ._common import PROG, warnings_to_stderr
+from ._common import PROG, UsageError, warnings_to_stderr
 
 #: The subcommands, in the order ``--help`` lists them; the first is the default.
 COMMANDS = (detail, inspect, preview, batch)
@@ -74,6 +74,11 @@ def _main(argv: list[str]) -> int:
     try:
         with warnings_to_stderr(args.quiet):
             return args.run(args, argv)
+    except UsageError as exc:
+        try:
+            parsers[args.command].error(str(exc))  # the usage line and the message, as argparse does
+        except SystemExit as exit_:
+            return int(exit_.code or 2)
     except PikupikuError as exc:
         print(f"{PROG}: error: {exc}", file=sys.stderr)
         return 1

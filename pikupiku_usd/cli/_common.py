@@ -30,6 +30,10 @@ def checked(parse, ok, expected: str):
     return convert
 
 
+class UsageError(Exception):
+    """A combination of options argparse cannot check alone: exit 2 with the command's usage line."""
+
+
 odd_window = checked(int, lambda v: v >= 3 and v % 2 == 1, "an odd whole number >= 3")
 unit_interval = checked(float, lambda v: 0.0 <= v <= 1.0, "a number from 0 to 1")
 positive_float = checked(float, lambda v: 0.0 < v < float("inf"), "a positive number")
@@ -77,6 +81,10 @@ def add_detail_options(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--fps", type=positive_float, metavar="F", help="frame rate to sample the animation at (default: from the file)")
     parser.add_argument("--flatten", action="store_true", help="USD: write one self-contained stage instead of a layer over the input")
+    parser.add_argument(
+        "--variant", action="store_true",
+        help="USD: add a variant set 'pikupiku' (blocked | detailed, detailed selected) to flip between the input and the result in one file",
+    )
     parser.add_argument("--allow-missing-reference", action="store_true", help="leave mapped channels without reference data untouched instead of failing")
     parser.add_argument(
         "--allow-external-uris", action="store_true",
@@ -100,6 +108,7 @@ def run_options(args: argparse.Namespace, **extra):
         seed=args.seed,
         fps=args.fps,
         flatten=args.flatten,
+        variant=args.variant,
         allow_missing_reference=args.allow_missing_reference,
         allow_external_uris=args.allow_external_uris,
         references=tuple(Path(p) for p in args.reference),

@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from ._common import Progress, add_detail_options, announce_compile, positive_int, run_options
+from ._common import Progress, UsageError, add_detail_options, announce_compile, positive_int, run_options
 
 NAME = "detail"
 HELP = "detail one animation file (the default: 'pikupiku-usd IN OUT --map MAP')"
@@ -33,9 +33,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace, argv: list[str]) -> int:
+    from .. import formats
     from ..mapping import load_map
     from ..pipeline import Extras, detail_file
 
+    if args.variant and formats.ADAPTERS.get(Path(args.output).suffix.lower(), ("USD",))[0] != "USD":
+        raise UsageError(f"--variant is for USD outputs (a USD variant set); {args.output} is glTF: write a .usda or .usdc, or leave out --variant")
     plot_channels = [c.strip() for c in args.plot_channels.split(",") if c.strip()] if args.plot_channels else None
     extras = Extras(
         plot=Path(args.plot) if args.plot else None,

@@ -41,6 +41,8 @@ class RunOptions:
     seed: int = DEFAULT_SEED
     fps: float | None = None
     flatten: bool = False
+    #: USD: the review variant set (blocked | detailed) in the output
+    variant: bool = False
     allow_missing_reference: bool = False
     allow_external_uris: bool = False
     references: tuple[Path, ...] = ()
@@ -264,6 +266,7 @@ def run_record(facs_map: FacsMap, options: RunOptions) -> dict[str, Any]:
         "seed": options.seed,
         "fps": options.fps,
         "flatten": options.flatten,
+        "variant": options.variant,
         "allow_missing_reference": options.allow_missing_reference,
         "allow_external_uris": options.allow_external_uris,
         "command_line": dict(options.sampler),
@@ -312,6 +315,8 @@ def detail_file(
     started = time.perf_counter()
     input_path, output_path = Path(input_path), Path(output_path)
     formats.check_families(input_path, output_path)
+    if options.variant:
+        formats.check_variant(output_path)
     for path in (output_path, *extras.paths()):
         check_output_path(input_path, path)
     _check_extras(extras, output_path)
@@ -344,6 +349,7 @@ def detail_file(
             source=input_path,
             provenance=record,
             flatten=options.flatten,
+            variant=options.variant,
             allow_external_uris=options.allow_external_uris,
         )
         if extras.plot is not None:
