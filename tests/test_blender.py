@@ -9,48 +9,28 @@ which these tests compare with what :func:`pikupiku_usd.formats.read` reads from
 from __future__ import annotations
 
 import json
-import os
 import subprocess
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from blender_run import ROOT, blender_python, run_blender
 from pikupiku_usd import formats
 from pikupiku_usd.cli import main
 
 pytestmark = pytest.mark.blender
 
-ROOT = Path(__file__).resolve().parents[1]
-SCRIPTS = Path(__file__).resolve().parent / "blender"
 SAMPLES = ROOT / "sample_assets"
 MAP = SAMPLES / "facs_map.yaml"
 #: the tool writes float32 weights; Blender keeps float32 F-curve values
 TOLERANCE = 1e-4
 
 
-def _blender_python() -> Path:
-    value = os.environ.get("PIKUPIKU_BLENDER_PYTHON")
-    if not value:
-        pytest.skip("PIKUPIKU_BLENDER_PYTHON is not set (.ci/run sets it to a Python 3.13 venv with PyPI's bpy)")
-    path = Path(value)
-    if not (path.is_file() and os.access(path, os.X_OK)):
-        pytest.skip(f"PIKUPIKU_BLENDER_PYTHON={value} is not an executable Python")
-    return path
-
-
-def _run_blender(script: str, *args: str | Path) -> None:
-    completed = subprocess.run(
-        [str(_blender_python()), str(SCRIPTS / script), *map(str, args)],
-        capture_output=True, text=True, timeout=600, cwd=ROOT,
-    )
-    assert completed.returncode == 0, f"{script} failed:\n{completed.stdout[-3000:]}\n{completed.stderr[-3000:]}"
-
-
 def blender_import(path: Path, tmp_path: Path, fps: float) -> dict:
     """What Blender's importer made of ``path`` (see tests/blender/read_shape_keys.py)."""
     out = tmp_path / f"{path.name}.blender.json"
-    _run_blender("read_shape_keys.py", path, out, str(int(round(fps))))
+    run_blender("read_shape_keys.py", path, out, str(int(round(fps))))
     report = json.loads(out.read_text())
     assert report["result"] == ["FINISHED"]
     assert report["blender"].startswith("5.2"), report["blender"]
@@ -108,7 +88,7 @@ def check_evaluated(obj: dict, anim, fps: float) -> None:
 
 @pytest.fixture(scope="module")
 def detailed_samples(tmp_path_factory) -> dict[str, Path]:
-    _blender_python()
+    blender_python()
     out = tmp_path_factory.mktemp("detailed")
     paths = {}
     for suffix in (".glb", ".usda"):
@@ -143,7 +123,7 @@ def test_blender_imports_the_detailed_sample(detailed_samples, tmp_path, suffix)
 @pytest.mark.parametrize("flatten", [False, True], ids=["layer", "flattened"])
 def test_blender_imports_the_review_variant_as_detailed(tmp_path, flatten):
     """A --variant output opens in Blender's USD importer with its default selection, detailed."""
-    _blender_python()
+    blender_python()
     out = tmp_path / "review.usda"
     assert main([str(SAMPLES / "blocked_emotions.usda"), str(out), "--map", str(MAP), "--quiet", "--variant",
                  *(["--flatten"] if flatten else [])]) == 0
@@ -159,7 +139,7 @@ def test_blender_imports_the_review_variant_as_detailed(tmp_path, flatten):
 
 def _detail(blocked: Path, detailed: Path) -> None:
     """Detail with the CLI of the Blender venv when it has one (the project on Python 3.13), else in-process."""
-    script = _blender_python().parent / "pikupiku-usd"
+    script = blender_python().parent / "pikupiku-usd"
     if script.is_file():
         completed = subprocess.run(
             [str(script), str(blocked), str(detailed), "--map", str(MAP), "--quiet"], capture_output=True, text=True, timeout=600
@@ -171,9 +151,9 @@ def _detail(blocked: Path, detailed: Path) -> None:
 
 @pytest.fixture(scope="module")
 def blender_round_trip(tmp_path_factory) -> Path:
-    _blender_python()
+    blender_python()
     out = tmp_path_factory.mktemp("roundtrip")
-    _run_blender("author_blocked.py", out)
+    run_blender("author_blocked.py", out)
     for suffix in (".glb", ".usda"):
         _detail(out / f"blocked{suffix}", out / f"detailed{suffix}")
     return out

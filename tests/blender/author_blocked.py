@@ -21,27 +21,32 @@ FPS = 30
 FRAME_START, FRAME_END = 0, 60
 
 
-def main(out_dir: Path) -> None:
-    bpy.ops.wm.read_factory_settings(use_empty=True)
+def keyed_face(name: str = "Face"):
+    """A UV sphere with the shape keys of :data:`KEYS`, keyed by hand; its action is named ``blocked``."""
     scene = bpy.context.scene
     scene.render.fps, scene.render.fps_base = FPS, 1.0
     scene.frame_start, scene.frame_end = FRAME_START, FRAME_END
     bpy.ops.mesh.primitive_uv_sphere_add(segments=24, ring_count=12, radius=0.1)
     face = bpy.context.active_object
-    face.name = face.data.name = "Face"
+    face.name = face.data.name = name
     face.shape_key_add(name="Basis", from_mix=False)
-    for i, name in enumerate(KEYS):
-        key = face.shape_key_add(name=name, from_mix=False)
+    for i, shape in enumerate(KEYS):
+        key = face.shape_key_add(name=shape, from_mix=False)
         for point in key.data:  # each key moves one band of the sphere along one axis
             if (point.co.z > 0.03) == (i == 2) and (point.co.x > 0) == (i == 1):
                 point.co[i % 3] += 0.02
     key_blocks = face.data.shape_keys.key_blocks
-    for name, keys in KEYS.items():
+    for shape, keys in KEYS.items():
         for frame, value in keys:
-            key_blocks[name].value = value
-            key_blocks[name].keyframe_insert("value", frame=frame)
-    action = face.data.shape_keys.animation_data.action
-    action.name = "blocked"
+            key_blocks[shape].value = value
+            key_blocks[shape].keyframe_insert("value", frame=frame)
+    face.data.shape_keys.animation_data.action.name = "blocked"
+    return face
+
+
+def main(out_dir: Path) -> None:
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    keyed_face()
     out_dir.mkdir(parents=True, exist_ok=True)
     bpy.ops.export_scene.gltf(filepath=str(out_dir / "blocked.glb"), export_format="GLB", export_animations=True,
                               export_morph_animation=True, export_force_sampling=True)
