@@ -2,7 +2,8 @@
 
 Subcommands, one module each with ``NAME``, ``HELP``, ``DESCRIPTION``,
 ``add_arguments(parser)`` and ``run(args, argv) -> int``:
-``detail`` (the default: ``pikupiku-usd IN OUT --map MAP``), ``inspect``, ``preview``, ``batch``.
+``detail`` (the default: ``pikupiku-usd IN OUT --map MAP``), ``inspect``, ``preview``, ``batch``,
+``blender-addon``.
 Exit status: 0 success, 1 bad input (one line ``pikupiku-usd: error: ...``), 2 bad usage,
 128 + n when stopped by signal n (130 Ctrl-C, 143 SIGTERM, 129 SIGHUP), with nothing written.
 """
@@ -17,11 +18,11 @@ from typing import Sequence
 
 from .. import __version__, _signals
 from ..errors import PikupikuError
-from . import batch, detail, inspect, preview
+from . import batch, blender_addon, detail, inspect, preview
 from ._common import PROG, UsageError, warnings_to_stderr
 
 #: The subcommands, in the order ``--help`` lists them; the first is the default.
-COMMANDS = (detail, inspect, preview, batch)
+COMMANDS = (detail, inspect, preview, batch, blender_addon)
 DEFAULT_COMMAND = "detail"
 
 
