@@ -63,9 +63,13 @@ def cli_weights(tmp_path: Path, blocked: Path, *flags: str) -> dict[str, np.ndar
     return {"frames": anim.times * 30.0, **{c: anim.channel(c) for c in anim.channels}}
 
 
+#: an F-curve of the artist's action that is not a shape key's value: copied as it is
+SLIDER = 'key_blocks["mouthSmileLeft"].slider_max'
+
+
 def assert_fcurves_equal_cli(fcurves: dict, expected: dict) -> float:
     """Every animated shape key's F-curve keys every frame, LINEAR, at the CLI's weights; the largest difference."""
-    assert sorted(fcurves) == sorted(f'key_blocks["{k}"].value' for k in KEYS)
+    assert sorted(fcurves) == sorted([SLIDER, *(f'key_blocks["{k}"].value' for k in KEYS)])
     worst = 0.0
     for key in KEYS:
         points = fcurves[f'key_blocks["{key}"].value']
@@ -113,8 +117,9 @@ def test_the_new_action_holds_what_the_cli_writes_and_the_original_is_kept(addon
     moved = max(np.abs(np.array([p[1] for p in run["fcurves"][f'key_blocks["{k}"].value']]) - blocked.channel(k)).max()
                 for k in KEYS)
     assert moved > 1e-3, "the new action holds the blocked curves"
-    # the artist's action: unchanged, kept with a fake user
+    # the artist's action: unchanged, kept with a fake user; its other F-curve copied as it is
     assert run["original_fcurves"] == run["original_before"] and run["original_fake_user"]
+    assert run["fcurves"][SLIDER] == run["original_before"][SLIDER] == [[0.0, 1.0, "BEZIER"], [30.0, 1.5, "BEZIER"]]
     record = run["record"]
     assert record["source"] == "blocked" and record["version"] == __version__
     assert record["options"][-8:] == ["--alpha", "0.8", "--seed", "3", "--strength", "0.7", "--window", "9"]
@@ -173,6 +178,17 @@ def test_each_error_cancels_with_one_message_and_adds_nothing(addon, case, needl
     for needle in needles:
         assert needle in message, (needle, message)
     assert found["after"] == found["before"]  # no action added or assigned, no temporary folder left
+
+
+def test_the_modal_path_polls_the_command_and_esc_stops_it(addon):
+    timer, esc = addon["report"]["modal"]["timer"], addon["report"]["modal"]["esc"]
+    assert timer["last"] == ["FINISHED"] and timer["polls"] > 1  # RUNNING_MODAL while the command ran
+    assert timer["after"]["actions"] == [*timer["before"]["actions"], "blocked_pikupiku.003"]
+    assert timer["after"]["active"] == "blocked_pikupiku.003" and timer["after"]["temporary_folders"] == 0
+    assert any(text.startswith("Detailed 3 channel(s)") for _, text in timer["reports"])
+    assert esc["last"] == ["CANCELLED"] and esc["after"] == esc["before"]  # nothing added, no folder left
+    assert esc["exit_status"] is not None and not esc["folder_left"]  # the command was stopped
+    assert esc["reports"] == [[["WARNING"], "Piku Piku: stopped; nothing was added"]]
 
 
 def test_unregistering_stops_the_command_and_cleans_up(addon):

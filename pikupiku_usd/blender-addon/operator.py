@@ -1,8 +1,9 @@
 """``bpy.ops.pikupiku.detail``: detail the active mesh's shape-key action with the pikupiku-usd command.
 
 From a button or menu the operator runs modal: the command runs in a child process,
-a timer polls it and shows the time in the status bar (Esc stops it), and the result is
-read, checked and only then turned into a new action. From a script (``execute``) it
+a timer polls it and shows the time in the status bar (Esc stops it; other input waits,
+so the scene stays as it was exported), and the result is read, checked and only then
+turned into a new action. From a script (``execute``) it
 waits for the command with the same polling. Either way a failure cancels it with one
 message and adds nothing; a success is one undo step.
 """
@@ -93,6 +94,9 @@ class PIKUPIKU_OT_detail(bpy.types.Operator):
         except (command.CommandError, gltf_result.ResultError, shape_keys.TargetError) as exc:
             self.report({"ERROR"}, f"Piku Piku: {exc}")
             return {"CANCELLED"}
+        except ReferenceError:  # the mesh, its shape keys or the action went away meanwhile
+            self.report({"ERROR"}, "Piku Piku: the mesh or its action was removed while the command ran; nothing was added")
+            return {"CANCELLED"}
         for line in lines:
             self.report({"WARNING"} if line.startswith(("warning:", "pikupiku-usd: warning:")) else {"INFO"}, line)
         self.report({"INFO"}, f"Piku Piku: {action.name!r} made from {run.target.action.name!r}, which is kept")
@@ -130,7 +134,7 @@ class PIKUPIKU_OT_detail(bpy.types.Operator):
             self.report({"WARNING"}, "Piku Piku: stopped; nothing was added")
             return {"CANCELLED"}
         if event.type != "TIMER":
-            return {"PASS_THROUGH"}
+            return {"RUNNING_MODAL"}  # the scene stays as it was exported until the result is in
         status = self.run.job.poll()
         if status is None:
             seconds = self.run.job.seconds

@@ -125,7 +125,7 @@ def check(target: Target, values: dict) -> None:
     """Refuse a result that does not hold every animated shape key."""
     missing = [name for name in target.animated if name not in values]
     if missing:
-        raise TargetError(f"the command's output has no weights for {', '.join(missing)}; this is a bug, please report it")
+        raise TargetError(f"the command's output has no weights for the shape key(s) {', '.join(missing)}; nothing was added")
 
 
 def _copy(fcurve, into) -> None:

@@ -17,6 +17,8 @@ import json
 import os
 import sys
 import tempfile
+import time
+import types
 from pathlib import Path
 
 import bpy
@@ -113,6 +115,38 @@ def errors(map_path: str, out_dir: Path):
     return found
 
 
+def modal_path(map_path: str):
+    """The button's path, as far as bpy goes headless (it runs no event loop and invokes no modal operator):
+    the operator's own ``modal`` is called with TIMER and ESC events, on a stand-in for the operator
+    instance holding a real :class:`Run` and a real window-manager timer."""
+    module = importlib.import_module(f"{MODULE}.operator")
+    cls = module.PIKUPIKU_OT_detail
+    wm = bpy.context.window_manager
+    found = {}
+    for case, events in (("timer", ["TIMER"] * 100000), ("esc", ["TIMER", "ESC"])):
+        before = state()
+        reports = []
+        properties = types.SimpleNamespace(map_path=map_path, reference_paths=[], mode="lively", window=15, alpha=0.9,
+                                           strength=1.0, seed=0)
+        fake = types.SimpleNamespace(report=lambda kind, text: reports.append([sorted(kind), text]))
+        for name in ("_end", "_done", "_status", "cancel"):
+            setattr(fake, name, types.MethodType(getattr(cls, name), fake))
+        fake.run = module.Run(properties, bpy.context)
+        fake.timer = wm.event_timer_add(0.2, window=bpy.context.window)
+        wm.progress_begin(0, 100)
+        process, folder = fake.run.job.process, fake.run.job.folder
+        returned = []
+        for kind in events:
+            result = cls.modal(fake, bpy.context, types.SimpleNamespace(type=kind))
+            returned.append(sorted(result))
+            if result != {"RUNNING_MODAL"}:
+                break
+            time.sleep(0.05)
+        found[case] = {"last": returned[-1], "polls": len(returned), "reports": reports, "before": before, "after": state(),
+                       "exit_status": process.poll(), "folder_left": folder.exists()}
+    return found
+
+
 def unregister_while_running():
     """A command still running when the add-on is disabled: stopped, its folder removed."""
     command = importlib.import_module(f"{MODULE}.command")
@@ -143,6 +177,10 @@ def main(zip_path: Path, out_dir: Path, map_path: Path, reference: Path) -> None
     }
     face = keyed_face()
     select(face)
+    slider = face.data.shape_keys.key_blocks["mouthSmileLeft"]  # another animated property of the shape keys
+    for frame, value in ((0, 1.0), (30, 1.5)):
+        slider.slider_max = value
+        slider.keyframe_insert("slider_max", frame=frame)
     original = fcurves(bpy.data.actions["blocked"])
     # the test's own export of the face, as the CLI oracle's input
     bpy.ops.export_scene.gltf(
@@ -191,6 +229,7 @@ def main(zip_path: Path, out_dir: Path, map_path: Path, reference: Path) -> None
     report["from_settings"] = {"result": result, "message": message, "state": state(),
                                "fcurves": fcurves(third) if third else {},
                                "record": third["pikupiku_usd"].to_dict() if third else None}
+    report["modal"] = modal_path(str(map_path))
     report["unregister"] = unregister_while_running()
     (out_dir / "addon.json").write_text(json.dumps(report))
 
