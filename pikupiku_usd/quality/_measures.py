@@ -1,0 +1,119 @@
+"""The building blocks of the quality metrics: hold frames, steps, frozen frames, jerk, level band, KS (private).
+
+The words are defined in :mod:`pikupiku_usd.quality`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.stats import ks_2samp
+
+#: A hold frame's blocked slope is below this on both sides, in weight units per second.
+HOLD_SLOPE = 0.05
+#: A hold frame's blocked value is above this (a held expression, not the neutral face).
+HOLD_MIN_VALUE = 0.05
+#: A frame whose step is below this is frozen.
+FROZEN_STEP = 1e-4
+#: Reference values within this of a hold level are at that level.
+LEVEL_BAND = 0.1
+#: Frames in a run of the third difference (``x[t] - 3x[t-1] + 3x[t-2] - x[t-3]``).
+JERK_RUN = 4
+#: Fewer reference runs at the hold levels than this leave the hold jerk ratio undefined.
+MIN_REFERENCE_RUNS = 30
+
+
+# ---------------------------------------------------------------------------
+# Building blocks
+
+
+def hold_frames(blocked: np.ndarray, fps: float) -> np.ndarray:
+    """Boolean mask of the hold frames of a blocked curve (see the module docstring).
+
+    The first and last frames have one side only and are never hold frames.
+    """
+    b = np.asarray(blocked, dtype=np.float64)
+    mask = np.zeros(b.size, dtype=bool)
+    if b.size < 3:
+        return mask
+    slope = np.abs(np.diff(b)) * float(fps)
+    still = slope < HOLD_SLOPE
+    mask[1:-1] = still[:-1] & still[1:] & (b[1:-1] > HOLD_MIN_VALUE)
+    return mask
+
+
+def step_sizes(curve: np.ndarray) -> np.ndarray:
+    """``steps[t] = |x[t] - x[t-1]|`` for ``t >= 1``; ``steps[0]`` is inf (no step)."""
+    x = np.asarray(curve, dtype=np.float64)
+    steps = np.full(x.size, np.inf)
+    steps[1:] = np.abs(np.diff(x))
+    return steps
+
+
+def frozen_frames(curve: np.ndarray) -> np.ndarray:
+    """Boolean mask: frame ``t >= 1`` is frozen when ``|x[t] - x[t-1]| < FROZEN_STEP``.
+
+    Frame 0 has no step and is never frozen.
+    """
+    return step_sizes(curve) < FROZEN_STEP
+
+
+def run_ends(mask: np.ndarray, run: int) -> np.ndarray:
+    """Indices ``t`` such that ``mask[t-run+1 .. t]`` are all True."""
+    mask = np.asarray(mask, dtype=bool)
+    if mask.size < run:
+        return np.zeros(0, dtype=np.intp)
+    window = np.lib.stride_tricks.sliding_window_view(mask, run)
+    return np.flatnonzero(window.all(axis=1)) + (run - 1)
+
+
+def third_differences(curve: np.ndarray, mask: np.ndarray | None = None) -> np.ndarray:
+    """``x[t] - 3 x[t-1] + 3 x[t-2] - x[t-3]`` for every run of 4 frames ``t-3 .. t``.
+
+    With ``mask``, only runs whose 4 frames are all True in it, in frame order.
+    """
+    x = np.asarray(curve, dtype=np.float64)
+    if mask is None:
+        mask = np.ones(x.size, dtype=bool)
+    ends = run_ends(mask, JERK_RUN)
+    return x[ends] - 3.0 * x[ends - 1] + 3.0 * x[ends - 2] - x[ends - 3]
+
+
+def in_level_band(values: np.ndarray, levels: np.ndarray, band: float = LEVEL_BAND) -> np.ndarray:
+    """Boolean mask: each value is within ``band`` of at least one of ``levels``.
+
+    No levels: all False.
+    """
+    v = np.asarray(values, dtype=np.float64)
+    lv = np.unique(np.asarray(levels, dtype=np.float64))
+    if lv.size == 0 or v.size == 0:
+        return np.zeros(v.size, dtype=bool)
+    i = np.searchsorted(lv, v)
+    below = lv[np.clip(i - 1, 0, lv.size - 1)]
+    above = lv[np.clip(i, 0, lv.size - 1)]
+    nearest = np.minimum(np.abs(v - below), np.abs(v - above))
+    return nearest <= band
+
+
+def ks_distance(a: np.ndarray, b: np.ndarray) -> float | None:
+    """Two-sample Kolmogorov-Smirnov statistic ``sup_x |F_a(x) - F_b(x)|`` (``scipy.stats.ks_2samp``).
+
+    None when either sample is empty.
+    """
+    a = np.asarray(a, dtype=np.float64)
+    b = np.asarray(b, dtype=np.float64)
+    if a.size == 0 or b.size == 0:
+        return None
+    # The statistic does not depend on the method; "asymp" only skips the exact p-value,
+    # which is slow for large samples and warns when it fails to converge. The p-value
+    # (unused) divides by zero for tiny samples: its floating-point warnings are silenced.
+    with np.errstate(all="ignore"):
+        return float(ks_2samp(a, b, method="asymp").statistic)
+
+
+def rms(values: np.ndarray) -> float | None:
+    return float(np.sqrt(np.mean(np.square(values)))) if values.size else None
+
+
+def fraction(mask: np.ndarray, of: np.ndarray) -> float | None:
+    n = int(np.count_nonzero(of))
+    return float(np.count_nonzero(mask & of)) / n if n else None
