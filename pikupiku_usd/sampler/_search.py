@@ -204,14 +204,15 @@ def _distance(ref, q, window, weights, c0, c1):
 
 @njit(cache=True, nogil=True)
 def _abandons(ref, q, window, weights, order, partial, limit, c0, c1):
-    # Early abandoning: add the terms `order` (heaviest first) of each channel to
-    # `partial` and stop as soon as the sum is past `limit`. Inlined (numba IR), so
+    # Early abandoning: add the terms `order` (heaviest first, each of every channel)
+    # to `partial` and stop as soon as the sum is past `limit`. Inlined (numba IR), so
     # no call costs.
-    for c in range(c0, c1):
-        for o in order:
-            partial += weights[o] * abs(ref[c, q + o] - window[c, o])
-            if partial > limit:
-                return True
+    for o in order:
+        w = weights[o]
+        for c in range(c0, c1):
+            partial += w * abs(ref[c, q + o] - window[c, o])
+        if partial > limit:
+            return True
     return False
 
 
@@ -315,7 +316,7 @@ def search(ref, valid, window, terms, kind, env, rule, c0, c1, seed_q, k, best_d
     head = terms.head[kind, : min(n_terms, HEAD)]
     tail = terms.order[kind, min(n_terms, HEAD) : n_terms]
     lo_c, hi_c, lo_f, hi_f = env.lo_coarse, env.hi_coarse, env.lo_fine, env.hi_fine
-    sorted_val, sorted_pos = env.sorted_val[c0], env.sorted_pos[c0]
+    sorted_pos = env.sorted_pos[c0]
     span_c = env.span_coarse
     span_f = env.span_fine
     per_coarse = span_c // span_f
@@ -332,10 +333,15 @@ def search(ref, valid, window, terms, kind, env, rule, c0, c1, seed_q, k, best_d
         # when few reference samples do, visit just those (sorted by value).
         lead = order[0]
         limit = best_d[k - 1] * (1.0 + _MARGIN) + _TINY
-        x = window[c0, lead]
-        radius = limit / weights[lead] * (1.0 + _BAND_MARGIN) + _BAND_MARGIN * abs(x) + _TINY
-        first = np.searchsorted(sorted_val, x - radius, side="left")
-        last = np.searchsorted(sorted_val, x + radius, side="right")
+        # The band of the channel whose samples there are fewest (each one's term alone <= limit).
+        first, last = 0, n_starts + 1
+        for c in range(c0, c1):
+            x = window[c, lead]
+            radius = limit / weights[lead] * (1.0 + _BAND_MARGIN) + _BAND_MARGIN * abs(x) + _TINY
+            lo = np.searchsorted(env.sorted_val[c], x - radius, side="left")
+            hi = np.searchsorted(env.sorted_val[c], x + radius, side="right")
+            if hi - lo < last - first:
+                first, last, sorted_pos = lo, hi, env.sorted_pos[c]
         if (last - first) * BAND_SHARE <= n_starts:
             for idx in range(first, last):
                 q = sorted_pos[idx] - lead
