@@ -25,8 +25,10 @@ def inspect_file(
 
     Animation files (by extension) give ``kind: "animation"`` with, per animation,
     its channels, frame count, frame rate and time range; with ``map_path`` each
-    channel also gets its action unit, whether it would be detailed, and the frames
-    of reference data it would draw on. Any other file is read as reference motion
+    channel also gets its action unit, whether it would be detailed, the frames of
+    reference data it would draw on, and whether those references cover it
+    (ALGORITHM.md rule 6: they move it, and the level match scales them at most 3x; the
+    trace guard is only known after a run). Any other file is read as reference motion
     and gives ``kind: "reference"`` with its channels, segments and frames at ``fps``.
     """
     path = Path(path)
@@ -48,6 +50,7 @@ def _inspect_animation(path, *, map_path, fps, references, allow_external_uris) 
     facs_map = library = None
     if map_path is not None:
         from .mapping import IDLE_REASON, load_map, skips_idle
+        from .pipeline.coverage import coverage
         from .reference.library import ReferenceLibrary
 
         facs_map = load_map(map_path)
@@ -68,12 +71,17 @@ def _inspect_animation(path, *, map_path, fps, references, allow_external_uris) 
             rows = []
             for ch in plan.detailed:
                 segments = library.for_channel(ch, anim.fps)
-                idle = skips_idle(facs_map, anim.channel(ch.channel))
+                blocked = anim.channel(ch.channel)
+                idle = skips_idle(facs_map, blocked)
+                found = coverage(blocked, segments, ch.options, ch.policy.effective(ch.options.mode)) if segments else None
+                reason = IDLE_REASON if idle else ("no reference data" if found is None else found.reason)
                 rows.append({
                     "channel": ch.channel,
                     "action_unit": ch.action_unit,
-                    "detailed": bool(segments) and not idle,
-                    "reason": IDLE_REASON if idle else (None if segments else "no reference data"),
+                    "detailed": reason is None,
+                    "reason": reason,
+                    "coverage": found.detail() if found is not None else None,
+                    "range_scale": found.scale if found is not None else None,
                     "window": ch.options.window,
                     "alpha": ch.options.alpha,
                     "strength": ch.strength,
@@ -82,8 +90,8 @@ def _inspect_animation(path, *, map_path, fps, references, allow_external_uris) 
                 })
             for channel, why in plan.untouched:
                 rows.append({
-                    "channel": channel, "action_unit": None, "detailed": False, "reason": why,
-                    "window": None, "alpha": None, "strength": None,
+                    "channel": channel, "action_unit": None, "detailed": False, "reason": why, "coverage": None,
+                    "range_scale": None, "window": None, "alpha": None, "strength": None,
                     "reference_segments": 0, "reference_frames": 0,
                 })
             order = {c: i for i, c in enumerate(anim.channels)}
@@ -133,8 +141,10 @@ def format_report(report: dict[str, Any]) -> str:
                     lines.append(
                         f"    {row['channel']:<28} -> {row['action_unit'] or '(by name)':<9} "
                         f"N={row['window']} alpha={row['alpha']:g} reference {row['reference_frames']} frames "
-                        f"in {row['reference_segments']} segment(s)"
+                        f"in {row['reference_segments']} segment(s); {row['coverage']}"
                     )
+                elif row["coverage"] is not None:
+                    lines.append(f"    {row['channel']:<28}    left as blocked ({row['reason']}: {row['coverage']})")
                 else:
                     lines.append(f"    {row['channel']:<28}    untouched ({row['reason']})")
         else:

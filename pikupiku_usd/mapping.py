@@ -328,7 +328,7 @@ def _describe(error: jsonschema.ValidationError) -> str:
     path = list(error.absolute_path)
     last = path[-1] if path else None
     inst = error.instance
-    if error.validator == "pattern" and path[:1] == ["channels"]:
+    if error.validator == "pattern" and path[:1] == ["channels"] and last != "max_trace":
         return f"{inst!r} is not an action unit name; write 'AU' and two digits, for example AU01 or AU12"
     if error.validator in ("additionalProperties", "unevaluatedProperties"):
         allowed = sorted((error.schema.get("properties") or {}).keys())

@@ -11,16 +11,31 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from ._atomic import atomic_output
-from .options import SamplerOptions
-from .quality import ChannelQuality, QualitySummary
+from .model import short_name
+from .options import ChannelPolicy, SamplerOptions
+from .quality import ChannelQuality, QualitySummary, TwinQuality, TwinsSummary
+
+#: Why ALGORITHM.md rule 6 left a channel exactly as blocked: its references do not move it,
+#: they would have to be scaled too far, or the detail strayed from the blocking.
+STILL, SCALE, TRACE = "still", "scale", "trace"
+#: How the closing summary says each, and what to do about it.
+LEFT_AS_BLOCKED = {
+    STILL: ("the references do not move", "add a take that moves them"),
+    SCALE: ("the references would have to be scaled more than 3x to reach", "add a take that reaches their levels"),
+    TRACE: ("whose detail strayed too far from the blocking (max_trace)", "add a take with motion at their levels, or raise --max-trace"),
+}
 
 
 class Untouched(NamedTuple):
-    """A channel the run left as it was, and why ("null in map", "not in map", ...)."""
+    """A channel the run left as it was, and why ("null in map", "not in map", "still", ...).
+
+    ``detail`` says more, with figures, where there is more to say (the report).
+    """
 
     animation: str
     channel: str
     reason: str
+    detail: str = ""
 
 
 @dataclass(frozen=True)
@@ -28,8 +43,9 @@ class ChannelResult:
     """One detailed channel: what went in, what came out, and with which options.
 
     ``options`` are the effective options (defaults resolved for this curve), and
-    ``range_scale`` the scale range match applied to the channel's reference (1: none).
-    ``references`` are the channel's reference curves as loaded (before range match).
+    ``range_scale`` the scale level match applied to the channel's reference (1: none).
+    ``references`` are the channel's reference curves as loaded (before level match).
+    ``twin`` names the channel it was coupled with (ALGORITHM.md rule 7), if any.
     """
 
     animation: str
@@ -44,6 +60,8 @@ class ChannelResult:
     range_scale: float = 1.0
     references: tuple[np.ndarray, ...] = field(default=(), repr=False)
     quality: ChannelQuality | None = None
+    policy: ChannelPolicy = field(default_factory=ChannelPolicy)
+    twin: str | None = None
 
     @property
     def change(self) -> float:
@@ -53,6 +71,20 @@ class ChannelResult:
     @property
     def fps(self) -> float:
         return float(1.0 / np.median(np.diff(self.times))) if self.times.size > 1 else 0.0
+
+
+@dataclass(frozen=True)
+class TwinResult:
+    """A left/right pair of detailed channels: whether they were coupled (``note``: why not) and its measure."""
+
+    animation: str
+    a: str
+    b: str
+    quality: TwinQuality
+    note: str | None = None
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"animation": self.animation, "a": self.a, "b": self.b, "note": self.note, **self.quality.as_dict()}
 
 
 @dataclass(frozen=True)
@@ -69,13 +101,28 @@ class RunSummary:
     seconds: float = 0.0
     extras: tuple[Path, ...] = ()
     quality: QualitySummary | None = None
+    twins: tuple[TwinResult, ...] = ()
+    twins_summary: TwinsSummary | None = None
 
     def text(self) -> str:
-        """The closing paragraph: what was done, and (second line) how alive the holds are."""
-        lines = [self._done()]
+        """The closing paragraph: what was done, a line per reason channels were left as blocked,
+        how alive the holds are, and how the twins move together."""
+        lines = [self._done(), *self.left_as_blocked()]
         if self.quality is not None:
             lines.append(self.quality.text())
+        twins = self.twins_summary.text() if self.twins_summary is not None else None
+        if twins:
+            lines.append(twins)
         return "\n".join(lines)
+
+    def left_as_blocked(self) -> list[str]:
+        """``Left as blocked: N channel(s) <why> (names); <what to do>``, one line per reason of rule 6."""
+        lines = []
+        for reason, (why, fix) in LEFT_AS_BLOCKED.items():
+            names = [f"{short_name(u.animation)}:{u.channel}" for u in self.untouched if u.reason == reason]
+            if names:
+                lines.append(f"Left as blocked: {len(names)} channel(s) {why} ({', '.join(names)}); {fix}")
+        return lines
 
     def _done(self) -> str:
         refs = ", ".join(self.references) if self.references else "none"
@@ -94,7 +141,7 @@ def _json_number(value: float | None) -> float | None:
 
 
 def report(summary: RunSummary, provenance: dict[str, Any]) -> dict[str, Any]:
-    """The ``--report`` document: per channel its effective options, range scale and metrics."""
+    """The ``--report`` document: per channel its effective options, range scale and metrics; the twins."""
     channels = []
     for r in summary.results:
         channels.append({
@@ -102,6 +149,8 @@ def report(summary: RunSummary, provenance: dict[str, Any]) -> dict[str, Any]:
             "channel": r.channel,
             "action_unit": r.action_unit,
             "options": r.options.record(),
+            "policy": r.policy.record(),
+            "twin": r.twin,
             "strength": r.strength,
             "range_scale": _json_number(r.range_scale),
             "frames": int(r.times.size),
@@ -115,6 +164,8 @@ def report(summary: RunSummary, provenance: dict[str, Any]) -> dict[str, Any]:
         "provenance": provenance,
         "channels": channels,
         "quality": summary.quality.as_dict() if summary.quality is not None else None,
+        "twins": [t.as_dict() for t in summary.twins],
+        "twins_summary": summary.twins_summary.as_dict() if summary.twins_summary is not None else None,
         "untouched": [u._asdict() for u in summary.untouched],
     }
 

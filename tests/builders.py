@@ -11,12 +11,27 @@ from usd_builders import AnimSpec, sparse_samples, write_stage
 CHANNELS = ("jawOpen", "mouthSmileLeft", "eyeBlinkLeft")
 
 
+def _expressions(rng, frames: int, levels: tuple[float, ...]) -> np.ndarray:
+    """Held expressions a face makes: ramps between rest and levels, held with jitter (0..5, OpenFace's scale)."""
+    keys_t, keys_v, t = [0], [0.1], 0
+    while t < frames:
+        t += int(rng.integers(4, 12))  # a ramp
+        keys_t.append(t)
+        keys_v.append(float(rng.choice(levels)))
+        t += int(rng.integers(15, 45))  # a hold
+        keys_t.append(t)
+        keys_v.append(keys_v[-1])
+    curve = np.interp(np.arange(frames), keys_t, keys_v)
+    return np.clip(curve + rng.normal(0, 0.06, frames), 0, 5)
+
+
 def openface_csv(path: Path, frames: int = 400, fps: float = 30.0, seed: int = 7) -> Path:
-    """A small OpenFace-style CSV: AU12 and AU26 wander with jitter, two-decimal like OpenFace."""
+    """A small OpenFace-style CSV: AU12 and AU26 move between rest and held expressions with jitter,
+    two-decimal like OpenFace."""
     rng = np.random.default_rng(seed)
     t = np.arange(frames) / fps
-    au12 = np.clip(2.5 + 2.2 * np.sin(t * 0.9) + rng.normal(0, 0.15, frames), 0, 5)
-    au26 = np.clip(1.5 + 1.4 * np.sin(t * 1.7 + 1) + rng.normal(0, 0.2, frames), 0, 5)
+    au12 = _expressions(rng, frames, (0.1, 1.5, 3.0, 4.2))
+    au26 = _expressions(rng, frames, (0.1, 1.0, 3.0))
     lines = ["frame, face_id, timestamp, confidence, success, AU12_r, AU26_r"]
     for i in range(frames):
         lines.append(f"{i + 1}, 0, {float(t[i])!r}, 0.98, 1, {au12[i]:.2f}, {au26[i]:.2f}")

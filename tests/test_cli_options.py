@@ -24,8 +24,11 @@ def scene(tmp_path):
 
 
 def report_of(tmp_path, *flags, name="r"):
+    """The report's channels by name, and the report. The trace guard is off unless a flag sets it:
+    these tests follow options to the channels, which must then all be detailed."""
     out, report = tmp_path / f"{name}.usda", tmp_path / f"{name}.json"
-    code = main([str(tmp_path / "blocked.usda"), str(out), "--map", str(tmp_path / "map.yaml"), "-q", "--report", str(report), *flags])
+    guard = [] if "--max-trace" in flags else ["--max-trace", "none"]
+    code = main([str(tmp_path / "blocked.usda"), str(out), "--map", str(tmp_path / "map.yaml"), "-q", "--report", str(report), *guard, *flags])
     assert code == 0
     document = json.loads(report.read_text())
     return {c["channel"]: c for c in document["channels"]}, document
@@ -74,7 +77,7 @@ def test_strength_flag_reaches_every_channel_it_does_not_override(scene):
     (scene / "map.yaml").write_text(MAP.replace("{au: AU12, alpha: 0.8}", "{au: AU12, alpha: 0.8, strength: 0.25}"))
     channels, document = report_of(scene, "--strength", "0.5")
     assert channels["jawOpen"]["strength"] == 0.5 and channels["mouthSmileLeft"]["strength"] == 0.25
-    assert document["provenance"]["run"]["command_line"] == {"strength": 0.5}
+    assert document["provenance"]["run"]["command_line"] == {"strength": 0.5, "max_trace": "none"}
     blocked, _ = report_of(scene, "--strength", "0", name="zero")
     assert blocked["jawOpen"]["quality"]["trace_max"] == 0.0  # strength 0 gives back the blocked curve
 
@@ -113,7 +116,7 @@ def test_the_report_records_hashes_and_untouched_channels(scene):
     record = document["provenance"]
     assert record["input"]["sha256"] == hashlib.sha256((scene / "blocked.usda").read_bytes()).hexdigest()
     assert record["map"]["sha256"] == hashlib.sha256((scene / "map.yaml").read_bytes()).hexdigest()
-    assert document["untouched"] == [{"animation": ANIM, "channel": "eyeBlinkLeft", "reason": "null in map"}]
+    assert document["untouched"] == [{"animation": ANIM, "channel": "eyeBlinkLeft", "reason": "null in map", "detail": ""}]
 
 
 def test_allow_external_uris_reaches_the_glTF_reader_in_run_and_inspect(tmp_path, capsys):

@@ -39,10 +39,34 @@ def test_animation_report_with_map(files):
     assert rows["jawOpen"]["reference_frames"] == 300 and rows["jawOpen"]["reference_segments"] == 1
     assert rows["mouthSmileLeft"]["alpha"] == 0.8 and rows["mouthSmileLeft"]["window"] == 9
     assert rows["eyeBlinkLeft"] == {
-        "channel": "eyeBlinkLeft", "action_unit": None, "detailed": False, "reason": "null in map",
-        "window": None, "alpha": None, "strength": None, "reference_segments": 0, "reference_frames": 0,
+        "channel": "eyeBlinkLeft", "action_unit": None, "detailed": False, "reason": "null in map", "coverage": None,
+        "range_scale": None, "window": None, "alpha": None, "strength": None, "reference_segments": 0, "reference_frames": 0,
     }
+    assert rows["jawOpen"]["coverage"].startswith("covered") and rows["jawOpen"]["reason"] is None
     assert report["references"] == [str(files / "ref.csv")]
+
+
+def test_inspect_says_which_channels_the_references_cover(files, capsys):
+    # AU12 rests at 0.02 and never moves (still); AU26 moves from 0 to 0.1, so the blocked
+    # 0.6 needs it scaled x6.3 (scale); both are then left as blocked, before any run.
+    lines = ["frame, face_id, timestamp, confidence, success, AU12_r, AU26_r"]
+    lines += [f"{i + 1}, 0, {i / 30!r}, 0.98, 1, 0.10, {0.5 * (i % 60 < 30):.2f}" for i in range(300)]
+    (files / "flat.csv").write_text("\n".join(lines) + "\n")
+    (files / "flat.yaml").write_text((files / "map.yaml").read_text().replace("ref.csv", "flat.csv"))
+    report = inspect_file(files / "blocked.usda", map_path=files / "flat.yaml")
+    rows = {r["channel"]: r for r in report["animations"][0]["mapping"]}
+    assert (rows["mouthSmileLeft"]["detailed"], rows["mouthSmileLeft"]["reason"]) == (False, "still")
+    assert "do not move it" in rows["mouthSmileLeft"]["coverage"] and rows["mouthSmileLeft"]["range_scale"] == 1.0
+    assert (rows["jawOpen"]["detailed"], rows["jawOpen"]["reason"]) == (False, "scale")
+    assert rows["jawOpen"]["range_scale"] == pytest.approx(1.05 * 0.6 / 0.1, rel=1e-6)
+    assert main(["inspect", str(files / "blocked.usda"), "--map", str(files / "flat.yaml")]) == 0
+    out = capsys.readouterr().out
+    assert "mouthSmileLeft" in out and "left as blocked (still: the references do not move it" in out
+    assert "left as blocked (scale: the references would have to be scaled x6.3" in out
+    # coverage: detail in the map: both are detailed
+    (files / "flat.yaml").write_text((files / "flat.yaml").read_text().replace("defaults: {", "defaults: {coverage: detail, "))
+    rows = {r["channel"]: r for r in inspect_file(files / "blocked.usda", map_path=files / "flat.yaml")["animations"][0]["mapping"]}
+    assert rows["jawOpen"]["detailed"] and rows["mouthSmileLeft"]["detailed"]
 
 
 def test_reference_report(files):

@@ -15,6 +15,7 @@ from pikupiku_usd.cli import main
 from pikupiku_usd.errors import PikupikuWarning, ReferenceDataError
 from pikupiku_usd.mapping import parse_map
 from pikupiku_usd.pipeline import RunOptions, channel_seed, detail_file
+from pikupiku_usd.sampler import level_match
 from usd_builders import new_validation_errors
 
 from builders import CHANNELS, MAP, blocked_stage, openface_csv
@@ -45,13 +46,15 @@ def test_detail_file_details_mapped_channels_only(scene):
     assert np.abs(out[:, 0] - blocked[:, 0]).max() > 0.01
     assert np.abs(out[:, 1] - blocked[:, 1]).max() > 0.01
     np.testing.assert_array_equal(out[:, 2], blocked[:, 2])
-    # the sampler copies reference values: every detailed frame is a reference value (/5, resampled on the same grid)
+    # the sampler copies reference values: every detailed frame is a reference value (/5, resampled on
+    # the same grid), brought to the blocked levels (ALGORITHM.md rule 5)
     ref = np.loadtxt(tmp_path / "ref.csv", delimiter=",", skiprows=1)
     for col, au_col in ((0, 6), (1, 5)):
-        allowed = np.unique(np.round(ref[:, au_col] / 5, 6))
-        assert np.isin(np.round(out[:, col], 6), allowed).all()
+        raw = ref[:, au_col] / 5
+        allowed = level_match(blocked[:, col], [raw]).apply(raw)
+        assert np.abs(out[:, col][:, None] - allowed[None, :]).min(axis=1).max() < 1e-6  # float32 in the file
     assert {(r.channel, r.action_unit) for r in summary.results} == {("jawOpen", "AU26"), ("mouthSmileLeft", "AU12")}
-    assert dict(((c, w) for _, c, w in summary.untouched)) == {"eyeBlinkLeft": "null in map"}
+    assert {u.channel: u.reason for u in summary.untouched} == {"eyeBlinkLeft": "null in map"}
     smile = next(r for r in summary.results if r.channel == "mouthSmileLeft")
     assert smile.options.alpha == 0.8 and smile.options.window == 9
     assert summary.frames == 81
@@ -116,7 +119,7 @@ def test_mapped_channel_without_reference_is_an_error_unless_allowed(scene):
     assert not (tmp_path / "out.usda").exists()
     with pytest.warns(PikupikuWarning, match="left untouched"):
         summary = detail_file(src, tmp_path / "out.usda", facs_map, RunOptions(allow_missing_reference=True))
-    assert ("/Root/Skel/Anim", "jawOpen", "no reference data") in summary.untouched
+    assert ("/Root/Skel/Anim", "jawOpen", "no reference data") in [u[:3] for u in summary.untouched]
 
 
 def test_nothing_mapped_is_an_error(scene):
@@ -195,7 +198,7 @@ def test_idle_channels_stay_still_unless_asked(scene):
     tmp_path, src, _ = scene
     text = MAP.replace("eyeBlinkLeft: null", "eyeBlinkLeft: AU12")  # 0 throughout in the blocked stage
     summary = detail_file(src, tmp_path / "out.usda", parse_map(text, base=tmp_path), RunOptions())
-    assert ("/Root/Skel/Anim", "eyeBlinkLeft", "idle, 0 throughout") in summary.untouched
+    assert ("/Root/Skel/Anim", "eyeBlinkLeft", "idle, 0 throughout") in [u[:3] for u in summary.untouched]
     np.testing.assert_array_equal(weights_of(tmp_path / "out.usda")[:, 2], 0.0)
     summary = detail_file(src, tmp_path / "out2.usda", parse_map(text + "idle_channels: detail\n", base=tmp_path), RunOptions())
     assert "eyeBlinkLeft" in {r.channel for r in summary.results}

@@ -186,6 +186,18 @@ class Run:
     before: dict
     after: dict
     input_files: tuple[str, ...]
+    argv: tuple[str, ...] = ()
+    report: dict | None = None
+
+    @property
+    def left_as_blocked(self) -> dict[tuple[str, str], str]:
+        """(animation, channel) -> reason, for the channels ALGORITHM.md rule 6 left as blocked."""
+        return {(u["animation"], u["channel"]): u["reason"] for u in (self.report or {}).get("untouched", [])
+                if u["reason"] in ("still", "scale", "trace")}
+
+    def detailed(self, anim) -> list[str]:
+        """The expected channels of ``anim`` the run detailed (those rule 6 did not leave as blocked)."""
+        return [c for c in expected_detailed(self.case, anim) if (anim.name, c) not in self.left_as_blocked]
 
     def read_input(self):
         return read_expecting(self.input, self.case.warnings)
@@ -223,24 +235,33 @@ def prepare(case: Case, refdata: Path, folder: Path) -> tuple[Path, Path]:
 
 
 def run_case(case: Case, refdata: Path, folder: Path, *, output: str | None = None, extra: tuple[str, ...] = ()) -> Run:
+    """The CLI on a case, with its ``--report`` beside the out/ folder (read back into ``Run.report``)."""
     src, map_path = prepare(case, refdata, folder)
     out = folder / "out" / (output or case.output)
     watched = [*(folder / "in").iterdir(), map_path, *(refdata / r for r in case.references)]
     before = digests(watched)
-    code, stdout, stderr, seconds = run_cli([str(src), str(out), "--map", str(map_path), *extra])
+    argv = (str(src), str(out), "--map", str(map_path), "--report", str(folder / "report.json"), *extra)
+    code, stdout, stderr, seconds = run_cli(list(argv))
+    report = json.loads((folder / "report.json").read_text()) if code == 0 else None
     return Run(case, src, out, map_path, code, stdout, stderr, seconds, before, digests(watched),
-               tuple(sorted(p.name for p in (folder / "in").iterdir())))
+               tuple(sorted(p.name for p in (folder / "in").iterdir())), argv, report)
+
+
+#: Version 3's safety off (ALGORITHM.md rule 6): every mapped channel the animator moved is detailed.
+UNGUARDED = ("--coverage", "detail", "--max-trace", "none")
 
 
 @pytest.fixture(scope="module")
 def runs(refdata, tmp_path_factory):
-    """One CLI run per case, shared by the checks below (each run is checked several ways)."""
-    done: dict[str, Run] = {}
+    """One CLI run per case (and one with rule 6 off), shared by the checks below."""
+    done: dict[tuple[str, bool], Run] = {}
 
-    def get(case: Case) -> Run:
-        if case.id not in done:
-            done[case.id] = run_case(case, refdata, tmp_path_factory.mktemp(case.id))
-        return done[case.id]
+    def get(case: Case, unguarded: bool = False) -> Run:
+        key = (case.id, unguarded)
+        if key not in done:
+            folder = tmp_path_factory.mktemp(case.id + ("-unguarded" if unguarded else ""))
+            done[key] = run_case(case, refdata, folder, extra=UNGUARDED if unguarded else ())
+        return done[key]
 
     return get
 
@@ -334,17 +355,27 @@ def test_cli_details_real_file(case, runs):
     assert "Traceback" not in run.stderr and run.stdout == ""
     summary = [line for line in lines if line.startswith("Detailed ")]
     holds = [line for line in lines if line.startswith("Holds: ")]
+    left_lines = [line for line in lines if line.startswith("Left as blocked: ")]
+    twins = [line for line in lines if line.startswith("Twins: ")]
     notices = [line for line in lines if line.startswith("pikupiku-usd: compiling the sampler")]
     warned = [line for line in lines if line.startswith("pikupiku-usd: warning: ")]
-    assert len(summary) == 1 and len(holds) == 1, run.stderr
-    assert len(summary) + len(holds) + len(notices) + len(warned) == len(lines), run.stderr
+    assert len(summary) == 1 and len(holds) == 1 and len(twins) <= 1, run.stderr
+    assert len(summary) + len(holds) + len(left_lines) + len(twins) + len(notices) + len(warned) == len(lines), run.stderr
+    # one line per reason rule 6 left channels as blocked, naming each of them
+    assert len(left_lines) == len(set(run.left_as_blocked.values())), (left_lines, run.left_as_blocked)
+    for (animation, channel), reason in run.left_as_blocked.items():
+        assert sum(f":{channel}," in line or f":{channel})" in line for line in left_lines) >= 1, (channel, left_lines)
+    left = {channel for _, channel in run.left_as_blocked}
     for pattern in case.warnings:
-        assert sum(bool(re.search(pattern, w)) for w in warned) == 1, (pattern, warned)
-    # Range match may also say that a reference barely covers some channels (real takes rarely reach 1).
+        # a channel rule 6 leaves as blocked is not sampled: no short-window warning for it
+        expected = 0 if any(pattern.startswith(f"{channel}.*") for channel in left) else 1
+        assert sum(bool(re.search(pattern, w)) for w in warned) == expected, (pattern, warned)
+    # The level match may also say that a reference barely covers some channels (real takes rarely reach 1).
     others = [w for w in warned if not any(re.search(p, w) for p in case.warnings)]
     assert all(RANGE_WARNING.search(w) for w in others), others
-    n_detailed = sum(len(expected_detailed(case, a)) for a in run.read_input())
+    n_detailed = sum(len(run.detailed(a)) for a in run.read_input())
     assert summary[0].startswith(f"Detailed {n_detailed} channel(s) in {len(case.shapes)} animation(s)")
+    assert len(run.report["channels"]) == n_detailed
 
 
 @pytest.mark.parametrize("case", CASES, ids=ids)
@@ -367,16 +398,29 @@ def test_output_has_the_input_animations_channels_and_frames(case, runs):
 
 @pytest.mark.parametrize("case", CASES, ids=ids)
 def test_untouched_channels_keep_their_input_values(case, runs):
-    run = runs(case)
+    run = runs(case)  # those left as blocked by rule 6 too
     for a, b in zip(run.read_input(), run.read_output()):
-        detailed = set(expected_detailed(case, a))
+        detailed = set(run.detailed(a))
         kept = [i for i, c in enumerate(a.channels) if c not in detailed]
         np.testing.assert_allclose(b.weights[:, kept], a.weights[:, kept], rtol=0, atol=F32)
 
 
 @pytest.mark.parametrize("case", CASES, ids=ids)
-def test_detailed_channels_are_made_of_reference_values(case, runs, refdata):
+def test_no_detailed_channel_strays_from_its_blocking(case, runs):
+    # ALGORITHM.md rule 6: a detailed channel's trace error is at most max_trace (0.15)
     run = runs(case)
+    for a, b in zip(run.read_input(), run.read_output()):
+        for channel in run.detailed(a):
+            i = a.channels.index(channel)
+            blocked, detailed = a.weights[:, i], b.weights[:, i]
+            error = np.sqrt(np.mean((detailed - blocked) ** 2)) / max(blocked.max() - blocked.min(), 0.1)
+            assert error <= 0.15 + F32, (a.name, channel, error)
+
+
+@pytest.mark.parametrize("case", CASES, ids=ids)
+def test_detailed_channels_are_made_of_reference_values(case, runs, refdata):
+    run = runs(case, unguarded=True)  # every mapped channel the animator moved is detailed
+    assert run.code == 0 and not run.left_as_blocked, run.stderr
     changed = 0
     for a, b in zip(run.read_input(), run.read_output()):
         for channel in expected_detailed(case, a):
@@ -386,8 +430,10 @@ def test_detailed_channels_are_made_of_reference_values(case, runs, refdata):
             allowed = allowed_values(case, refdata, channel, au, a.fps, blocked)
             assert nearest_distance(detailed, allowed).max() < F32, f"{a.name}:{channel} has a non-reference value"
             low, high = raw_range(case, refdata, channel, au)
-            c = level_match(blocked, reference_pieces(case, refdata, channel, au, a.fps)).scale
-            high = max(high, min(c * high, max(1.0, blocked.max())))
+            # the level match (rule 5) moves the range to [new_lo, new_hi], floored at 0 and capped at max(1, peak)
+            match = level_match(blocked, reference_pieces(case, refdata, channel, au, a.fps))
+            moved = match.apply(np.array([low, high]))
+            low, high = min(low, moved[0]), max(high, moved[1])
             assert low - F32 <= detailed.min() and detailed.max() <= high + F32, (channel, low, high)
             off_reference = nearest_distance(blocked, allowed) > 1e-4
             assert (np.abs(detailed - blocked)[off_reference] > 0).all()
@@ -424,7 +470,7 @@ def test_usd_output_is_a_layer_over_the_input_that_wins(case, runs):
             written = np.array(layer.QueryTimeSample(spec_path, tc), dtype=np.float64)
             np.testing.assert_array_equal(np.array(composed.Get(tc), dtype=np.float64), written)
             overridden += not np.array_equal(written, np.array(original.Get(tc), dtype=np.float64))
-    assert overridden > 0
+    assert overridden > 0 or not any(run.detailed(a) for a in run.read_input())
     assert new_validation_errors(run.input, run.output) == []
 
 
@@ -489,6 +535,8 @@ def test_a_file_without_animation_is_nothing_to_detail(refdata, tmp_path):
     before = digests(tmp_path.iterdir())
     code, out, err, _ = run_cli([str(src), str(tmp_path / "out.glb"), "--map", str(tmp_path / "map.yaml")])
     assert code == 1 and out == ""
+    # (the first run after the sampler's code changed says it compiles; nothing else may come first)
+    err = "".join(line for line in err.splitlines(keepends=True) if not line.startswith("pikupiku-usd: compiling the sampler"))
     assert err.startswith("pikupiku-usd: error: ") and err.count("\n") == 1, err
     assert str(src) in err and "nothing to detail" in err
     assert not (tmp_path / "out.glb").exists()
@@ -520,7 +568,7 @@ def test_inspect_json_of_real_animation_file(case, refdata):
 
 
 @pytest.mark.parametrize("case", [c for c in CASES if c.channels is ARKIT_MAP], ids=ids)
-def test_inspect_json_with_the_map_of_a_real_file(case, refdata, tmp_path):
+def test_inspect_json_with_the_map_of_a_real_file(case, refdata, tmp_path, runs):
     src, map_path = prepare(case, refdata, tmp_path)
     code, out, err, _ = run_cli(["inspect", str(src), "--map", str(map_path), "--json"])
     assert code == 0, err
@@ -528,13 +576,19 @@ def test_inspect_json_with_the_map_of_a_real_file(case, refdata, tmp_path):
     rows = {r["channel"]: r for r in entry["mapping"]}
     assert list(rows) == entry["channels"]
     (anim,) = formats.read(src)
-    assert sorted(c for c, r in rows.items() if r["detailed"]) == sorted(expected_detailed(case, anim))
+    # inspect says before the run what rule 6's coverage check will leave as blocked (the trace
+    # guard is known only after it)
+    run = runs(case)
+    uncovered = {c for (_, c), why in run.left_as_blocked.items() if why in ("still", "scale")}
+    assert sorted(c for c, r in rows.items() if r["detailed"]) == sorted(set(expected_detailed(case, anim)) - uncovered)
+    assert {c: r["reason"] for c, r in rows.items() if r["reason"] in ("still", "scale")} == {
+        c: why for (_, c), why in run.left_as_blocked.items() if why in ("still", "scale")}
     mapped = set(expected_mapped(case, anim.channels))
     for channel, row in rows.items():
         assert row["action_unit"] == (case.channels.get(arkit_spelling(channel)) if channel in mapped else None)
-        if channel in mapped and not row["detailed"]:
+        if channel in mapped and not row["detailed"] and channel not in uncovered:
             assert row["reason"] == "idle, 0 throughout" and not np.any(anim.channel(channel))
-        else:
+        elif channel not in uncovered:
             assert (row["reference_frames"] > 0) == row["detailed"]
 
 
@@ -628,7 +682,7 @@ def test_same_command_twice_gives_the_same_bytes(case, runs):
     run = runs(case)
     written = [run.output] + ([run.output.with_suffix(".bin")] if run.output.suffix == ".gltf" else [])
     first = digests(written)
-    code, _, err, _ = run_cli([str(run.input), str(run.output), "--map", str(run.map)])
+    code, _, err, _ = run_cli(list(run.argv))
     assert code == 0, err
     assert digests(written) == first
 

@@ -1,23 +1,20 @@
 """The job, as a library: read -> map -> detail -> unmap -> write.
 
-:func:`detail_file` runs one shot (:mod:`.shot`), :func:`detail_batch` many (:mod:`.batch`); the format adapters, the map table,
-the reference readers and the sampler each do one step and know nothing of the others.
+:func:`detail_file` runs one shot (:mod:`.shot`), :func:`detail_batch` many (:mod:`.batch`);
+:func:`detail_animations` details the channels of animations in memory (:mod:`.channels`),
+deciding which are detailed (:mod:`.coverage`) and which are coupled as twins (:mod:`.twins`).
+The format adapters, the map table, the reference readers and the sampler each do one step
+and know nothing of the others.
 """
 
 from .batch import BatchSummary, ShotResult, detail_batch
 from .provenance import provenance, sha256_of
-from ..results import ChannelResult, RunSummary, Untouched
-from .shot import (
-    IDLE_REASON,
-    DetailedAnimations,
-    Extras,
-    ReferenceLibrary,
-    RunOptions,
-    channel_seed,
-    detail_animations,
-    detail_file,
-    skips_idle,
-)
+from ..mapping import IDLE_REASON, skips_idle
+from ..reference.library import ReferenceLibrary
+from ..results import ChannelResult, RunSummary, TwinResult, Untouched
+from .channels import DetailedAnimations, detail_animations
+from .run_options import Extras, RunOptions, channel_seed
+from .shot import detail_file
 
 __all__ = [
     "BatchSummary",
@@ -30,6 +27,7 @@ __all__ = [
     "ReferenceLibrary",
     "RunOptions",
     "RunSummary",
+    "TwinResult",
     "Untouched",
     "channel_seed",
     "detail_animations",

@@ -22,7 +22,7 @@ from typing import Any, Callable, Iterator, Sequence
 from .. import __version__, _signals
 from ..errors import InputError
 from ..mapping import FacsMap
-from .shot import RunOptions
+from .run_options import RunOptions
 from .shots import Shot, plan_shots
 from .task import DONE, FAILED, SKIPPED, ShotResult, Task, run_digests, run_shot, run_shot_in_thread, warm_up
 

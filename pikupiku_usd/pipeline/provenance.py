@@ -13,7 +13,7 @@ from typing import Any, Sequence
 
 from .. import __version__
 from ..mapping import FacsMap
-from ..results import ChannelResult
+from ..results import LEFT_AS_BLOCKED, ChannelResult, Untouched
 
 #: read size of the content hashes
 _CHUNK = 1 << 20
@@ -32,12 +32,14 @@ def sha256_of(path: str | os.PathLike) -> str | None:
 
 
 def channel_record(result: ChannelResult) -> dict[str, Any]:
-    """A channel's effective options, strength and range scale, as recorded."""
+    """A channel's effective options, policy, range scale and twin, as recorded."""
     return {
         "action_unit": result.action_unit,
         "options": result.options.record(),
+        "policy": result.policy.record(),
         "strength": result.strength,
         "range_scale": float(result.range_scale),
+        "twin": result.twin,
     }
 
 
@@ -49,13 +51,15 @@ def provenance(
     run: dict[str, Any],
     results: Sequence[ChannelResult],
     argv: Sequence[str] | None,
+    untouched: Sequence[Untouched] = (),
 ) -> dict[str, Any]:
     """The provenance record of one output.
 
     ``input``, ``map`` and each of ``references`` carry the file's path and content
     hash; ``run`` the run-wide options (seed, fps, options given on the command line);
     ``channels`` every detailed channel's effective options and range scale, keyed
-    ``"ANIMATION CHANNEL"``.
+    ``"ANIMATION CHANNEL"``; ``left_as_blocked`` every channel ALGORITHM.md rule 6 left as
+    blocked, with its reason (``still``, ``scale``, ``trace``), keyed the same way.
     """
     return {
         "tool": "pikupiku-usd",
@@ -66,4 +70,8 @@ def provenance(
         "references": [{"path": str(p), "sha256": sha256_of(p)} for p in reference_paths],
         "run": run,
         "channels": {f"{r.animation} {r.channel}": channel_record(r) for r in results},
+        "left_as_blocked": {
+            f"{u.animation} {u.channel}": {"reason": u.reason, "detail": u.detail}
+            for u in untouched if u.reason in LEFT_AS_BLOCKED
+        },
     }

@@ -21,7 +21,8 @@ from .. import __version__, formats
 from .._write_faults import write_error
 from ..errors import PikupikuError, PikupikuWarning
 from ..mapping import FacsMap
-from .shot import RunOptions, detail_file
+from .run_options import RunOptions
+from .shot import detail_file
 from .shots import Shot
 
 #: what a shot came to

@@ -8,13 +8,26 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, NamedTuple, Sequence
 
 import numpy as np
 
 from ..errors import ReferenceDataError
 from ..mapping import ChannelPlan, FacsMap, ReferenceSpec
 from . import load_reference
+
+
+class Segment(NamedTuple):
+    """One reference curve of a channel, and which moment of which recording it is.
+
+    ``source`` is ``(file, segment)``: the file's place in the run's references and the
+    segment's place among that curve's segments. Twins whose curves have the same
+    sources in the same order, with equal lengths, share patch positions (ALGORITHM.md
+    rule 7).
+    """
+
+    source: tuple[int, int]
+    curve: np.ndarray
 
 
 class ReferenceLibrary:
@@ -33,16 +46,17 @@ class ReferenceLibrary:
     def __init__(self, specs: Sequence[ReferenceSpec], facs_map: FacsMap) -> None:
         self._specs = tuple(specs)
         self._map = facs_map
-        self._by_fps: dict[float, dict[str, list[np.ndarray]]] = {}
+        self._by_fps: dict[float, dict[str, list[Segment]]] = {}
 
     @property
     def labels(self) -> tuple[str, ...]:
         return tuple(str(s.path) for s in self._specs)
 
-    def curves(self, fps: float) -> dict[str, list[np.ndarray]]:
+    def curves(self, fps: float) -> dict[str, list[Segment]]:
+        """Every curve at ``fps``, by normalized name, with its source."""
         if fps not in self._by_fps:
-            merged: dict[str, list[np.ndarray]] = {}
-            for spec in self._specs:
+            merged: dict[str, list[Segment]] = {}
+            for index, spec in enumerate(self._specs):
                 if not Path(spec.path).is_file():
                     raise ReferenceDataError(
                         f"{spec.path}: reference file not found; fix the path under 'references:' in "
@@ -54,11 +68,18 @@ class ReferenceLibrary:
                 if spec.source_fps is not None:
                     kwargs["source_fps"] = spec.source_fps
                 for name, segments in load_reference(spec.path, **kwargs).items():
-                    merged.setdefault(self._map.key_of(name), []).extend(segments)
+                    merged.setdefault(self._map.key_of(name), []).extend(
+                        Segment((index, i), curve) for i, curve in enumerate(segments)
+                    )
             self._by_fps[fps] = merged
         return self._by_fps[fps]
 
-    def for_channel(self, plan: ChannelPlan, fps: float) -> list[np.ndarray]:
+    def segments_for(self, plan: ChannelPlan, fps: float) -> list[Segment]:
+        """The curves a channel draws on (by its AU, then by its own name), with their sources."""
         curves = self.curves(fps)
         keys = dict.fromkeys(self._map.key_of(n) for n in plan.reference_names())
         return [seg for key in keys for seg in curves.get(key, [])]
+
+    def for_channel(self, plan: ChannelPlan, fps: float) -> list[np.ndarray]:
+        """The curves a channel draws on."""
+        return [seg.curve for seg in self.segments_for(plan, fps)]
