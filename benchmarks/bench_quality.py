@@ -1,24 +1,32 @@
-"""Benchmark: how well the detailed curves trace the blocking and how alive their holds are.
+"""Benchmark: does the detail trace the blocking, look alive and move the face as one face, with any take?
 
-The sample animations (``sample_assets/blocked_emotions.usda``) are detailed with the sample
-map (``sample_assets/facs_map.yaml``, its ``defaults:`` and per-channel entries) in three ways:
+The sample animations (``sample_assets/blocked_emotions.usda``) are detailed by the pipeline
+(:func:`pikupiku_usd.pipeline.detail_animations`, the sample map ``sample_assets/facs_map.yaml``
+with its ``defaults:`` and per-channel entries) against several references, each in place of the
+map's ``references:``:
 
-* ``paper``: the paper's four steps (``mode='paper'``);
-* ``lively``: lively mode (``mode='lively'``, ALGORITHM.md "Lively mode");
-* ``noise``: a parametric baseline, the equivalent of Blender's F-Curve "Noise" modifier:
-  the blocked curve plus fractal (multi-octave value) noise, seeded per channel, scaled so
-  that its RMS deviation from the blocked curve equals that of lively mode's output on the
-  same channel (paper mode's while lively mode is not available).
+* the sample's own Live Link Face take, every other Live Link Face take in
+  ``$PIKUPIKU_REFDATA/arkit_csv`` alone, the pool of those other takes, and the OpenFace CSVs of
+  ``$PIKUPIKU_REFDATA/openface``;
 
-against each reference: the sample Live Link Face take (the map's ``references:``), and, when
-``$PIKUPIKU_REFDATA`` is set, the OpenFace CSVs of ``$PIKUPIKU_REFDATA/openface`` in its place.
-Every channel is measured with :func:`pikupiku_usd.quality.channel_quality` against the
-references as loaded, and the table gives the mean / worst (or median) over the channels.
+and prints three tables:
 
-Run: ``python benchmarks/bench_quality.py [--figure PATH] [--sweep]`` (seconds; ~30 s with both
-references and ``--sweep``).
-The output is deterministic: the sampler is used with ``k = 1`` or its per-channel seeds, the
-noise with fixed seeds.
+1. **Takes** (ALGORITHM.md version 3): per reference, with version 3's defaults and with its
+   safety off (``couple: none``, ``coverage: detail``, ``max_trace: none``: version 2 but for the
+   level match where a take's p1 > 0), the channels detailed / left as blocked, the trace error
+   ``RMS(s - b) / max(range, 0.1)`` mean and worst over every channel considered (a channel left as
+   blocked counts 0), the channels off by more than 0.3, the frozen hold frames (mean over the
+   detailed channels) and the twins' step correlation (mean over the pairs both detailed; the
+   reference's own beside it).
+2. **Modes**: paper mode, lively mode and a parametric baseline, the equivalent of Blender's
+   F-Curve "Noise" modifier (the blocked curve plus fractal value noise, seeded per channel, scaled
+   to lively mode's RMS deviation on the same channel), on the sample take and the OpenFace set,
+   every channel detailed (coverage and the trace guard off, so the three cover the same channels).
+3. With ``--sweep``: lively mode over windows x alphas, and the noise's realism by its scale.
+
+Every channel is measured with :mod:`pikupiku_usd.quality` against its references as loaded.
+Run: ``PIKUPIKU_REFDATA=../shared/refdata python benchmarks/bench_quality.py [--figure PATH] [--sweep]``
+(a minute or two). The output is deterministic (``k = 1`` or per-channel seeds, fixed noise seeds).
 """
 
 from __future__ import annotations
@@ -36,102 +44,135 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from pikupiku_usd import formats, sampler  # noqa: E402
-from pikupiku_usd.errors import PikupikuWarning, SamplerError  # noqa: E402
+from pikupiku_usd import formats  # noqa: E402
+from pikupiku_usd.errors import PikupikuWarning  # noqa: E402
 from pikupiku_usd.mapping import ReferenceSpec, load_map  # noqa: E402
-from pikupiku_usd.options import SamplerOptions  # noqa: E402
-from pikupiku_usd.pipeline import ReferenceLibrary, channel_seed, skips_idle  # noqa: E402
-from pikupiku_usd.quality import ChannelQuality, channel_quality, summarize  # noqa: E402
+from pikupiku_usd.model import short_name  # noqa: E402
+from pikupiku_usd.pipeline import RunOptions, detail_animations  # noqa: E402
+from pikupiku_usd.pipeline.coverage import trace_error  # noqa: E402
+from pikupiku_usd.quality import ChannelQuality, channel_quality, summarize, summarize_twins  # noqa: E402
+from pikupiku_usd.results import LEFT_AS_BLOCKED  # noqa: E402
 
 SAMPLE = REPO / "sample_assets" / "blocked_emotions.usda"
 MAP = REPO / "sample_assets" / "facs_map.yaml"
-MODES = ("paper", "lively", "noise")
+SAMPLE_TAKE = "llf_alexdjulin_alex_rom_3.csv"
+
+#: Version 3's safety off: every channel detailed, each alone, never restored.
+SAFETY_OFF = {"couple": "none", "coverage": "detail", "max_trace": "none"}
+#: Every channel detailed (the modes table), twins as the mode has them.
+EVERY_CHANNEL = {"coverage": "detail", "max_trace": "none"}
+#: A channel whose trace error is above this is "off".
+OFF = 0.3
 
 #: The noise baseline: lattice spacing of the first octave in frames, octaves, gain per octave.
 NOISE_SCALE = 10.0
 NOISE_OCTAVES = 4
 NOISE_GAIN = 0.5
-
-#: Lively mode's window and alpha that --sweep sets on every channel.
+#: Lively mode's window and alpha that --sweep sets on every channel; the noise's scales it compares.
 SWEEP_WINDOWS = (13, 15, 17)
 SWEEP_ALPHAS = (0.6, 0.7, 0.8, 0.9)
-#: First-octave scales (frames) of the noise baseline that --sweep compares.
 NOISE_SWEEP = (1.0, 2.0, 5.0, 10.0, 20.0)
-
-#: Issue 11's "Done when", per reference: (metric, statistic, bound, "<=" or ">=") for lively mode.
-THRESHOLDS = {
-    "Live Link Face": (
-        ("frozen_hold_fraction", "mean", 0.10, "<="),
-        ("hold_jerk_ratio", "median", 0.6, ">="),
-        ("trace_rms_over_range", "mean", 0.065, "<="),
-        ("start_jump", "worst", 0.05, "<="),
-        ("end_jump", "worst", 0.05, "<="),
-    ),
-    "OpenFace": (
-        ("frozen_hold_fraction", "mean", 0.05, "<="),
-        ("trace_rms_over_range", "mean", 0.06, "<="),
-    ),
-}
-
-
-@dataclass(frozen=True)
-class Channel:
-    """One detailed channel of the sample: its blocked curve, references and options."""
-
-    name: str  # "happy:mouthSmileLeft"
-    blocked: np.ndarray
-    references: tuple[np.ndarray, ...]
-    options: SamplerOptions
-    fps: float
 
 
 # ---------------------------------------------------------------------------
 # Inputs
 
 
-def sample_channels(reference_files: list[Path] | None) -> list[Channel]:
-    """The sample's detailed channels, as the pipeline picks them (idle channels and channels
-    without reference data left out), with the map's references or ``reference_files``."""
-    facs_map = load_map(MAP)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", PikupikuWarning)  # dropped-frame notes of the readers
-        animations = formats.read(SAMPLE)
-        specs = list(facs_map.references) if reference_files is None else [ReferenceSpec(path=p) for p in reference_files]
-        library = ReferenceLibrary(specs, facs_map)
-        channels = []
-        for anim in animations:
-            for plan in facs_map.plan(anim.channels, animation=anim.name).detailed:
-                blocked = np.asarray(anim.channel(plan.channel), dtype=np.float64)
-                refs = library.for_channel(plan, anim.fps)
-                if skips_idle(facs_map, blocked) or not refs:
-                    continue
-                short = anim.name.rstrip("/").rsplit("/", 1)[-1]
-                options = replace(plan.options, seed=channel_seed(0, anim.name, plan.channel))
-                channels.append(Channel(f"{short}:{plan.channel}", blocked, tuple(refs), options, anim.fps))
-    return channels
-
-
-def openface_files() -> list[Path]:
+def refdata() -> Path | None:
     root = os.environ.get("PIKUPIKU_REFDATA")
-    return sorted((Path(root) / "openface").glob("*.csv")) if root else []
+    return Path(root) if root else None
+
+
+def references() -> list[tuple[str, list[Path] | None]]:
+    """(label, files) of every reference the takes table runs; None: the map's own."""
+    found: list[tuple[str, list[Path] | None]] = [("sample ROM take (the map's)", None)]
+    root = refdata()
+    if root is None:
+        return found
+    others = sorted(p for p in (root / "arkit_csv").glob("*.csv") if p.name != SAMPLE_TAKE)
+    found += [(p.stem.replace("llf_", ""), [p]) for p in others]
+    if len(others) > 1:
+        found.append((f"pool of the {len(others)} other takes", others))
+    openface = sorted((root / "openface").glob("*.csv"))
+    if openface:
+        found.append((f"OpenFace ({len(openface)} files)", openface))
+    return found
+
+
+@dataclass(frozen=True)
+class Outcome:
+    """One pipeline run on the sample: every channel considered, its output and its fate."""
+
+    names: tuple[str, ...]  # "happy:mouthSmileLeft", every channel with reference data
+    blocked: dict
+    final: dict  # the output (the blocked curve where left as blocked)
+    left: dict  # name -> reason (rule 6)
+    qualities: tuple[tuple[str, ChannelQuality], ...]  # the detailed channels
+    twins: tuple
+    fps: float
+
+
+def detail_sample(files: list[Path] | None, overrides: dict) -> Outcome:
+    facs_map = load_map(MAP)
+    if files is not None:
+        facs_map = replace(facs_map, references=tuple(ReferenceSpec(path=p) for p in files))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", PikupikuWarning)  # readers' notes, barely covered channels
+        animations = formats.read(SAMPLE)
+        done = detail_animations(animations, facs_map, RunOptions(sampler=overrides, allow_missing_reference=True))
+    name = lambda animation, channel: f"{short_name(animation)}:{channel}"  # noqa: E731
+    by_anim = {a.name: a for a in animations}
+    out_anim = {a.name: a for a in done.animations}
+    left = {name(u.animation, u.channel): u.reason for u in done.untouched if u.reason in LEFT_AS_BLOCKED}
+    considered = [(r.animation, r.channel) for r in done.results]
+    considered += [(u.animation, u.channel) for u in done.untouched if u.reason in LEFT_AS_BLOCKED]
+    blocked, final = {}, {}
+    for animation, channel in considered:
+        key = name(animation, channel)
+        blocked[key] = np.asarray(by_anim[animation].channel(channel), dtype=np.float64)
+        final[key] = np.asarray(out_anim[animation].channel(channel), dtype=np.float64)
+    return Outcome(
+        names=tuple(sorted(blocked)),
+        blocked=blocked,
+        final=final,
+        left=left,
+        qualities=tuple((name(r.animation, r.channel), r.quality) for r in done.results),
+        twins=done.twins,
+        fps=animations[0].fps,
+    )
 
 
 # ---------------------------------------------------------------------------
-# The three ways of detailing
+# Table 1: the takes
 
 
-def detail_mode(channel: Channel, mode: str, **overrides) -> tuple[np.ndarray, float]:
-    """The sampler's output for the channel in ``mode``, and the range scale it used."""
-    options = replace(channel.options, mode=mode, **overrides)
-    if mode == "paper":
-        options = replace(options, guard=None, band=None, range=None)
-    kwargs = options.as_kwargs()
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", PikupikuWarning)
-        out = sampler.detail(channel.blocked, channel.references, channel=channel.name, **kwargs)
-    match = options.effective(channel.blocked.size).range == "match"
-    scale = float(sampler.range_scale(channel.blocked, channel.references)) if match else 1.0
-    return np.asarray(out, dtype=np.float64), scale
+def _f(value: float | None, digits: int = 3) -> str:
+    return "-" if value is None else f"{value:.{digits}f}"
+
+
+TAKES_HEADER = (
+    "| reference | version | channels detailed / left | trace mean / worst | off by > 0.3 | frozen holds | twins (reference) |\n"
+    "|---|---|---|---|---|---|---|"
+)
+
+
+def takes_row(label: str, version: str, outcome: Outcome) -> str:
+    errors = [trace_error(outcome.blocked[n], outcome.final[n]) for n in outcome.names]
+    frozen = summarize(outcome.qualities)["frozen_hold_fraction"].mean
+    twins = summarize_twins([t.quality for t in outcome.twins])
+    twin_text = "-" if twins.step_correlation is None else f"{twins.step_correlation:.2f} ({_f(twins.reference_correlation, 2)})"
+    left = len(outcome.left)
+    reasons = ", ".join(f"{sum(r == why for r in outcome.left.values())} {why}" for why in LEFT_AS_BLOCKED
+                        if why in outcome.left.values())
+    return (
+        f"| {label} | {version} | {len(outcome.names) - left} / {left}{f' ({reasons})' if reasons else ''} "
+        f"| {_f(float(np.mean(errors)))} / {_f(float(np.max(errors)))} | {sum(e > OFF for e in errors)} "
+        f"| {_f(frozen)} | {twin_text} |"
+    )
+
+
+# ---------------------------------------------------------------------------
+# Table 2: the modes, and the noise baseline
 
 
 def fractal_noise(frames: int, seed: int, scale: float = NOISE_SCALE) -> np.ndarray:
@@ -153,93 +194,55 @@ def fractal_noise(frames: int, seed: int, scale: float = NOISE_SCALE) -> np.ndar
     return total / rms if rms > 0 else total
 
 
-def noise_baseline(channel: Channel, like: np.ndarray, scale: float = NOISE_SCALE) -> np.ndarray:
-    """Blocked + fractal noise with the RMS deviation from the blocked curve of the output
-    ``like`` (seeded by the channel's name)."""
-    target_rms = float(np.sqrt(np.mean((like - channel.blocked) ** 2)))
-    noise = fractal_noise(channel.blocked.size, zlib.crc32(channel.name.encode()), scale)
-    return channel.blocked + target_rms * noise
+def noise_baseline(name: str, blocked: np.ndarray, like: np.ndarray, scale: float = NOISE_SCALE) -> np.ndarray:
+    """Blocked + fractal noise with the RMS deviation from the blocked curve of ``like`` (seeded by the name)."""
+    target = float(np.sqrt(np.mean((like - blocked) ** 2)))
+    return blocked + target * fractal_noise(blocked.size, zlib.crc32(name.encode()), scale)
 
 
-def lively_available() -> bool:
-    try:
-        sampler.detail(np.zeros(5), [np.zeros(5)], window=3, mode="lively")
-    except SamplerError:
-        return False
-    return True
+def noise_qualities(outcome: Outcome, files: list[Path] | None, scale: float = NOISE_SCALE):
+    """The noise baseline on every channel of a lively ``outcome``, measured against the same references."""
+    refs = reference_curves(files)
+    return [
+        (n, channel_quality(outcome.blocked[n], noise_baseline(n, outcome.blocked[n], outcome.final[n], scale),
+                            refs[n], fps=outcome.fps))
+        for n, _ in outcome.qualities
+    ]
 
 
-def run_reference(channels: list[Channel], lively: bool, **lively_overrides) -> dict[str, dict]:
-    """Outputs and qualities of every mode on every channel: mode -> {"outputs", "qualities"}."""
-    results: dict[str, dict] = {}
-    modes = [m for m in MODES if lively or m != "lively"]
-    for mode in modes:
-        outputs, qualities = [], []
-        for i, ch in enumerate(channels):
-            if mode == "noise":
-                out, scale = noise_baseline(ch, results["lively" if lively else "paper"]["outputs"][i]), 1.0
-            else:
-                out, scale = detail_mode(ch, mode, **(lively_overrides if mode == "lively" else {}))
-            outputs.append(out)
-            qualities.append((ch.name, channel_quality(ch.blocked, out, ch.references, fps=ch.fps, range_scale=scale)))
-        results[mode] = {"outputs": outputs, "qualities": qualities}
-    return results
+def reference_curves(files: list[Path] | None) -> dict:
+    """Each channel's reference curves as loaded (the qualities' references), by name."""
+    from pikupiku_usd.reference.library import ReferenceLibrary
+
+    facs_map = load_map(MAP)
+    specs = list(facs_map.references) if files is None else [ReferenceSpec(path=p) for p in files]
+    library = ReferenceLibrary(specs, facs_map)
+    curves = {}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", PikupikuWarning)
+        for anim in formats.read(SAMPLE):
+            for plan in facs_map.plan(anim.channels, animation=anim.name).detailed:
+                curves[f"{short_name(anim.name)}:{plan.channel}"] = library.for_channel(plan, anim.fps)
+    return curves
 
 
-# ---------------------------------------------------------------------------
-# The table
-
-
-def _f(value: float | None, digits: int = 3) -> str:
-    return "-" if value is None else f"{value:.{digits}f}"
-
-
-HEADER = (
+MODES_HEADER = (
     "| reference, mode | trace RMS / range | frozen hold frames | hold jerk / reference's (median) "
-    "| start jump | end jump | realism KS, median (floor) | range scale (worst) |"
+    "| start jump | end jump | realism KS, median (floor) | level scale (worst) |\n|---|---|---|---|---|---|---|---|"
 )
 
 
-def table_row(label: str, qualities: list[tuple[str, ChannelQuality]]) -> str:
+def modes_row(label: str, qualities) -> str:
     s = summarize(qualities)
 
     def mw(name: str, digits: int = 3) -> str:
         return f"{_f(s[name].mean, digits)} / {_f(s[name].worst, digits)}"
 
     return (
-        f"| {label} | {mw('trace_rms_over_range')} | {mw('frozen_hold_fraction', 2)} "
+        f"| {label} ({len(qualities)} channels) | {mw('trace_rms_over_range')} | {mw('frozen_hold_fraction', 2)} "
         f"| {_f(s['hold_jerk_ratio'].median, 2)} | {mw('start_jump')} | {mw('end_jump')} "
         f"| {_f(s['realism_ks'].median, 2)} ({_f(s['realism_floor'].median, 2)}) | {_f(s['range_scale'].worst, 2)} |"
     )
-
-
-def check_thresholds(reference: str, results: dict[str, dict]) -> list[str]:
-    lines = []
-    key = "OpenFace" if reference.startswith("OpenFace") else "Live Link Face"
-    if "lively" not in results:
-        return [f"  {reference}: lively mode not available; thresholds not checked"]
-    s = summarize(results["lively"]["qualities"])
-    for metric, stat, bound, op in THRESHOLDS[key]:
-        value = getattr(s[metric], stat)
-        ok = value is not None and (value <= bound if op == "<=" else value >= bound)
-        lines.append(f"  {'ok  ' if ok else 'FAIL'} {reference}, lively: {metric} {stat} {_f(value)} {op} {bound}")
-    ks = {m: summarize(results[m]["qualities"])["realism_ks"].median for m in ("lively", "noise")}
-    ok = None not in ks.values() and ks["lively"] < ks["noise"]
-    lines.append(f"  {'ok  ' if ok else 'FAIL'} {reference}: realism KS lively {_f(ks['lively'])} < noise {_f(ks['noise'])}")
-    return lines
-
-
-def worst_lines(label: str, qualities: list[tuple[str, ChannelQuality]]) -> str:
-    s = summarize(qualities)
-    names = {
-        "trace_rms_over_range": "trace",
-        "frozen_hold_fraction": "frozen",
-        "hold_jerk_ratio": "jerk",
-        "start_jump": "start",
-        "end_jump": "end",
-    }
-    parts = [f"{short} {s[m].worst_channel}" for m, short in names.items() if s[m].worst_channel]
-    return f"  {label}: worst " + ", ".join(parts)
 
 
 # ---------------------------------------------------------------------------
@@ -249,27 +252,22 @@ def worst_lines(label: str, qualities: list[tuple[str, ChannelQuality]]) -> str:
 FIGURE_CHANNELS = ("happy:mouthSmileLeft", "sad:browInnerUp", "angry:browDownLeft", "angry:mouthPressLeft")
 
 
-def write_figure(path: Path, channels: list[Channel], results: dict[str, dict]) -> None:
+def write_figure(path: Path, curves: dict[str, Outcome | dict], fps: float) -> None:
     """blocked / paper / lively / noise on 4 channels (Agg, no metadata: the same bytes each run)."""
     from matplotlib.figure import Figure
 
-    by_name = {ch.name: i for i, ch in enumerate(channels)}
-    chosen = [n for n in FIGURE_CHANNELS if n in by_name] or [ch.name for ch in channels[:4]]
+    lively = curves["lively"]
+    chosen = [n for n in FIGURE_CHANNELS if n in lively.final] or list(lively.names[:4])
     fig = Figure(figsize=(9.0, 1.9 * len(chosen) + 0.4), dpi=80, layout="constrained")
     axes = fig.subplots(len(chosen), 1, squeeze=False, sharex=True)[:, 0]
-    styles = {
-        "paper": ("#3a6ea5", 1.0),
-        "lively": ("#d1495b", 1.2),
-        "noise": ("#e0a030", 0.9),
-    }
+    styles = {"paper": ("#3a6ea5", 1.0), "lively": ("#d1495b", 1.2), "noise": ("#e0a030", 0.9)}
     for ax, name in zip(axes, chosen):
-        i = by_name[name]
-        ch = channels[i]
-        t = np.arange(ch.blocked.size) / ch.fps
-        ax.plot(t, ch.blocked, color="#888888", linewidth=2.0, label="blocked")
+        blocked = lively.blocked[name]
+        t = np.arange(blocked.size) / fps
+        ax.plot(t, blocked, color="#888888", linewidth=2.0, label="blocked")
         for mode, (color, width) in styles.items():
-            if mode in results:
-                ax.plot(t, results[mode]["outputs"][i], color=color, linewidth=width, label=mode)
+            series = curves[mode].final[name] if mode != "noise" else curves[mode][name]
+            ax.plot(t, series, color=color, linewidth=width, label=mode)
         ax.set_title(name, fontsize=9, loc="left")
         ax.grid(True, linewidth=0.3, alpha=0.5)
         ax.tick_params(labelsize=7)
@@ -289,72 +287,49 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--figure", type=Path, help="write the figure (blocked / paper / lively / noise) to this PNG")
     parser.add_argument("--sweep", action="store_true", help="also sweep lively mode's window and alpha, and the noise's scale")
     args = parser.parse_args(argv)
+    takes = references()
+    if refdata() is None:
+        print("PIKUPIKU_REFDATA not set: the sample's own take only")
 
-    lively = lively_available()
-    references = [("Live Link Face", None)]
-    files = openface_files()
-    if files:
-        references.append((f"OpenFace ({len(files)} files)", files))
-    else:
-        print("PIKUPIKU_REFDATA not set (or no openface/*.csv in it): Live Link Face take only")
-    if not lively:
-        print("lively mode is not available in this sampler: paper mode and the noise baseline (scaled to paper mode) only")
+    print("\nTakes: every channel with reference data (32 with a Live Link Face take); trace error RMS / max(range, 0.1),")
+    print("a channel left as blocked counting 0; frozen holds: mean over the detailed channels; twins: the detail's hold steps")
+    print("correlated, mean over the pairs both detailed (the reference's own in brackets)")
+    print(TAKES_HEADER)
+    for label, files in takes:
+        print(takes_row(label, "3", detail_sample(files, {})))
+        print(takes_row(label, "safety off", detail_sample(files, SAFETY_OFF)))
 
-    rows, checks, worst = [], [], []
-    figure_inputs = None
-    for label, files_or_none in references:
-        channels = sample_channels(files_or_none)
-        results = run_reference(channels, lively)
-        if figure_inputs is None:
-            figure_inputs = (channels, results)
-        for mode in results:
-            rows.append(table_row(f"{label}, {mode} ({len(channels)} channels)", results[mode]["qualities"]))
-            worst.append(worst_lines(f"{label}, {mode}", results[mode]["qualities"]))
-            worst.append(f"    {summarize(results[mode]['qualities']).text()}")
-        checks += check_thresholds(label, results)
-
-    print("\nMean / worst over the detailed channels of the sample (hold jerk and realism: median, the realism floor beside it)")
-    print(HEADER)
-    print("|---|---|---|---|---|---|---|---|")
-    print("\n".join(rows))
-    print("\nWorst channels, and the closing summary's line:")
-    print("\n".join(worst))
-    print("\nIssue 11 thresholds:")
-    print("\n".join(checks))
-
-    if args.sweep and lively:
-        print("\nLively mode, window x alpha (set on every channel):")
-        print(HEADER)
-        print("|---|---|---|---|---|---|---|---|")
-        for label, files_or_none in references:
-            channels = sample_channels(files_or_none)
-            for window in SWEEP_WINDOWS:
-                for alpha in SWEEP_ALPHAS:
-                    swept = [replace(ch, options=replace(ch.options, window=window, alpha=alpha)) for ch in channels]
-                    qualities = [
-                        (ch.name, channel_quality(ch.blocked, out, ch.references, fps=ch.fps, range_scale=sc))
-                        for ch in swept
-                        for out, sc in [detail_mode(ch, "lively")]
-                    ]
-                    print(table_row(f"{label}, N={window}, alpha={alpha}", qualities))
+    print("\nModes: every channel detailed (coverage detail, max_trace none); mean / worst, hold jerk and realism the median")
+    print(MODES_HEADER)
+    figure = {}
+    for label, files in [t for t in takes if t[1] is None or t[0].startswith("OpenFace")]:
+        outcomes = {mode: detail_sample(files, {**EVERY_CHANNEL, "mode": mode}) for mode in ("paper", "lively")}
+        noise = noise_qualities(outcomes["lively"], files)
+        for mode, outcome in outcomes.items():
+            print(modes_row(f"{label}, {mode}", outcome.qualities))
+        print(modes_row(f"{label}, noise", noise))
+        if files is None:
+            lively = outcomes["lively"]
+            figure = {**outcomes, "noise": {n: noise_baseline(n, lively.blocked[n], lively.final[n]) for n in lively.names}}
 
     if args.sweep:
-        like = "lively" if lively else "paper"
-        print(f"\nRealism KS (median) of the noise baseline by its first octave's scale, against {like} mode's:")
-        for label, files_or_none in references:
-            channels = sample_channels(files_or_none)
-            outputs = run_reference(channels, lively)[like]
-            parts = [f"{like} {_f(summarize(outputs['qualities'])['realism_ks'].median)}"]
+        print("\nLively mode, window x alpha (set on every channel, every channel detailed):")
+        print(MODES_HEADER)
+        for label, files in [t for t in takes if t[1] is None or t[0].startswith("OpenFace")]:
+            for window in SWEEP_WINDOWS:
+                for alpha in SWEEP_ALPHAS:
+                    outcome = detail_sample(files, {**EVERY_CHANNEL, "window": window, "alpha": alpha})
+                    print(modes_row(f"{label}, N={window}, alpha={alpha}", outcome.qualities))
+        print("\nRealism KS (median) of the noise baseline by its first octave's scale, against lively mode's:")
+        for label, files in [t for t in takes if t[1] is None or t[0].startswith("OpenFace")]:
+            lively = detail_sample(files, EVERY_CHANNEL)
+            parts = [f"lively {_f(summarize(lively.qualities)['realism_ks'].median)}"]
             for scale in NOISE_SWEEP:
-                qualities = [
-                    (ch.name, channel_quality(ch.blocked, noise_baseline(ch, out, scale), ch.references, fps=ch.fps))
-                    for ch, out in zip(channels, outputs["outputs"])
-                ]
-                parts.append(f"noise {scale:g} frames {_f(summarize(qualities)['realism_ks'].median)}")
+                parts.append(f"noise {scale:g} frames {_f(summarize(noise_qualities(lively, files, scale))['realism_ks'].median)}")
             print(f"  {label}: " + ", ".join(parts))
 
-    if args.figure and figure_inputs is not None:
-        write_figure(args.figure, *figure_inputs)
+    if args.figure and figure:
+        write_figure(args.figure, figure, figure["lively"].fps)
         print(f"\nwrote {args.figure}")
     return 0
 

@@ -37,6 +37,7 @@ import sys
 import tempfile
 import time
 import warnings
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -47,7 +48,14 @@ sys.path.insert(0, str(REPO))
 from pikupiku_usd.errors import PikupikuWarning  # noqa: E402
 from pikupiku_usd.options import SamplerOptions  # noqa: E402
 from pikupiku_usd.reference import load_reference  # noqa: E402
-from pikupiku_usd.sampler import ChannelJob, detail, detail_brute_force, detail_many  # noqa: E402
+from pikupiku_usd.sampler import (  # noqa: E402
+    ChannelJob,
+    detail,
+    detail_brute_force,
+    detail_many,
+    detail_twins,
+    detail_twins_brute_force,
+)
 
 FPS = 30.0
 FRAMES = 1800
@@ -133,6 +141,21 @@ def workloads(recordings, n_channels: int, options: SamplerOptions):
     return w1, w2
 
 
+def twin_workloads(recordings, n_channels: int, options: SamplerOptions):
+    """W1 and W2 as twins: channel pairs (2i, 2i + 1), B's references another AU of the same
+    recordings (so the same segments and lengths), B's blocking A's within 0.03 for the first
+    two thirds (joint steps) and A's at 0.4x for the rest (independent steps)."""
+    w1, w2 = workloads(recordings, n_channels + n_channels % 2, options)
+    third = 2 * FRAMES // 3
+    for jobs in (w1, w2):
+        for a in range(0, len(jobs), 2):
+            blocked = jobs[a].blocked
+            twin = np.r_[np.clip(blocked[:third] + 0.03 * np.sin(np.arange(third) * 0.05), 0, 1), 0.4 * blocked[third:]]
+            jobs[a + 1] = replace(jobs[a + 1], name=jobs[a].name + "/B", blocked=twin)
+    pairs = [(a, a + 1) for a in range(0, len(w1), 2)]
+    return w1, w2, pairs
+
+
 # ---------------------------------------------------------------------------
 # Measurement
 
@@ -163,55 +186,71 @@ def best_of(repeat: int, functions: dict) -> dict:
     return best
 
 
-def run(name: str, jobs: list[ChannelJob], n_brute: int, repeat: int) -> dict:
-    n_brute = min(n_brute, len(jobs))
+def run(name: str, jobs: list[ChannelJob], n_brute: int, repeat: int, pairs: list[tuple[int, int]] = ()) -> dict:
+    """Brute force, ``detail`` (or ``detail_twins``) one task at a time and ``detail_many`` on the
+    same jobs; ``pairs`` couples twins (each pair one task), ``n_brute`` counts tasks."""
+    partner = dict(pairs)
+    tasks = [(i, partner[i]) if i in partner else (i,) for i in range(len(jobs)) if i not in partner.values()]
+
+    def one(task, twins, single):
+        if len(task) == 1:
+            j = jobs[task[0]]
+            return (single(j.blocked, j.references, channel=j.name, **j.options.as_kwargs()),)
+        a, b = (jobs[i] for i in task)
+        kwargs = a.options.twin_kwargs() | {"seed": (a.options.seed, b.options.seed)}
+        return twins(a.blocked, b.blocked, a.references, b.references, channel=(a.name, b.name), **kwargs)
+
+    n_brute = min(n_brute, len(tasks))
     ref_frames = [sum(r.size for r in job.references) for job in jobs]
+    what = f"{len(tasks)} twin pairs" if pairs else f"{len(jobs)} channels"
     print(
-        f"\n{name}: {len(jobs)} channels x {jobs[0].blocked.size} frames, "
+        f"\n{name}: {what} x {jobs[0].blocked.size} frames, "
         f"{min(ref_frames)}-{max(ref_frames)} reference frames per channel "
         f"in {min(len(j.references) for j in jobs)}-{max(len(j.references) for j in jobs)} segments"
     )
 
     t, c = time.perf_counter(), time.process_time()
-    brute = [detail_brute_force(j.blocked, j.references, channel=j.name, **j.options.as_kwargs()) for j in jobs[:n_brute]]
+    brute = [one(task, detail_twins_brute_force, detail_brute_force) for task in tasks[:n_brute]]
     brute_s, brute_cpu = time.perf_counter() - t, time.process_time() - c
-    brute_per_channel = brute_s / n_brute
-    brute_all = brute_per_channel * len(jobs)
+    brute_per_task = brute_s / n_brute
+    brute_all = brute_per_task * len(tasks)
 
     timed = best_of(
         repeat,
         {
-            "single": lambda: [detail(j.blocked, j.references, channel=j.name, **j.options.as_kwargs()) for j in jobs],
-            "many": lambda: detail_many(jobs),
+            "single": lambda: [one(task, detail_twins, detail) for task in tasks],
+            "many": lambda: detail_many(jobs, pairs=pairs),
         },
     )
     (single_s, single_cpu, single), (many_s, _, many) = timed["single"], timed["many"]
     # CPU time, one thread each: what other work on a shared machine disturbs least.
-    ratio_cpu = brute_cpu / n_brute * len(jobs) / single_cpu
-
-    identical = all(np.array_equal(b, f) for b, f in zip(brute, many)) and all(
-        np.array_equal(a, b) for a, b in zip(single, many)
+    ratio_cpu = brute_cpu / n_brute * len(tasks) / single_cpu
+    many_by_task = [tuple(many[i] for i in task) for task in tasks]
+    identical = all(np.array_equal(x, y) for b, f in zip(brute, many_by_task) for x, y in zip(b, f)) and all(
+        np.array_equal(x, y) for a, b in zip(single, many_by_task) for x, y in zip(a, b)
     )
-    if n_brute < len(jobs):
+    unit = "pair" if pairs else "channel"
+    if n_brute < len(tasks):
         print(
-            f"  brute force (NumPy, 1 thread)   : {brute_s:8.2f} s on {n_brute} channels = "
-            f"{brute_per_channel:.3f} s/channel -> {brute_all:.2f} s for all {len(jobs)} (extrapolated)"
+            f"  brute force (NumPy, 1 thread)   : {brute_s:8.2f} s on {n_brute} {unit}s = "
+            f"{brute_per_task:.3f} s/{unit} -> {brute_all:.2f} s for all {len(tasks)} (extrapolated)"
         )
     else:
-        print(f"  brute force (NumPy, 1 thread)   : {brute_s:8.2f} s for all {len(jobs)} channels ({brute_per_channel:.3f} s/channel)")
+        print(f"  brute force (NumPy, 1 thread)   : {brute_s:8.2f} s for all {len(tasks)} {unit}s ({brute_per_task:.3f} s/{unit})")
+    fast = "detail_twins" if pairs else "detail"
     print(
-        f"  detail, 1 thread, channel by channel : {single_s:7.3f} s = {single_s / len(jobs) * 1e3:5.1f} ms/channel"
+        f"  {fast}, 1 thread, {unit} by {unit} : {single_s:7.3f} s = {single_s / len(tasks) * 1e3:5.1f} ms/{unit}"
         f"   speed-up {brute_all / single_s:6.1f}x"
     )
     print(
-        f"  detail_many, {os.cpu_count()} threads (default)  : {many_s:7.3f} s = {many_s / len(jobs) * 1e3:5.1f} ms/channel"
+        f"  detail_many, {os.cpu_count()} threads (default)  : {many_s:7.3f} s = {many_s / len(tasks) * 1e3:5.1f} ms/{unit}"
         f"   speed-up {brute_all / many_s:6.1f}x   <- default path"
     )
     print(
-        f"  CPU time, 1 thread: brute force {brute_cpu / n_brute:.3f} s/channel, detail "
-        f"{single_cpu / len(jobs) * 1e3:.1f} ms/channel   speed-up {ratio_cpu:6.1f}x"
+        f"  CPU time, 1 thread: brute force {brute_cpu / n_brute:.3f} s/{unit}, {fast} "
+        f"{single_cpu / len(tasks) * 1e3:.1f} ms/{unit}   speed-up {ratio_cpu:6.1f}x"
     )
-    print(f"  identical output on the {n_brute} brute-forced channels (and detail == detail_many on all {len(jobs)}): {identical}")
+    print(f"  identical output on the {n_brute} brute-forced {unit}s (and {fast} == detail_many on all {len(tasks)}): {identical}")
     return {"identical": identical, "ratio": brute_all / many_s, "ratio_1": brute_all / single_s, "ratio_cpu": ratio_cpu}
 
 
@@ -241,6 +280,11 @@ def main(argv=None) -> int:
     for mode in ("lively", "paper"):
         w1, w2 = workloads(recordings, n_channels, SamplerOptions(mode=mode))
         results[mode] = (run(f"W1, {mode} mode", w1, brute_w1, args.repeat), run(f"W2, {mode} mode", w2, brute_w2, args.repeat))
+    w1, w2, pairs = twin_workloads(recordings, n_channels, SamplerOptions(mode="lively"))
+    results["twins"] = (
+        run("W1, twins (lively)", w1, max(1, brute_w1 // 2), args.repeat, pairs),
+        run("W2, twins (lively)", w2, max(1, brute_w2 // 2), args.repeat, pairs),
+    )
     print("\nspeed-up of the default path (target >= 50x):")
     for mode, (r1, r2) in results.items():
         print(
