@@ -85,3 +85,62 @@ def test_a_quoted_field_past_the_csv_field_limit_names_the_line(tmp_path):
     lines[2] = lines[2] + ',"' + "x" * 200_000 + '"'  # within the row limit, past the csv module's field limit
     with pytest.raises(ReferenceDataError, match=r"quote.csv: line 3: malformed CSV \(field larger than field limit .*\); fix the quoting"):
         load_reference(write(tmp_path / "quote.csv", lines), fps=25)
+
+
+# ---------------------------------------------------------------------------
+# gzip-compressed CSVs: read as the CSV they hold, within the same limits
+
+
+def gzipped(path, data: bytes):
+    import gzip
+
+    path.write_bytes(gzip.compress(data, mtime=0))
+    return path
+
+
+def test_a_gzip_compressed_csv_gives_the_csvs_curves(tmp_path):
+    plain = write(tmp_path / "of.csv", openface_lines(uniform_rows(40, values=lambda k: (k / 10 % 5, 5 - k / 10))))
+    packed = gzipped(tmp_path / "of.dat", plain.read_bytes())  # recognised by its content, not its name
+    whole, inflated = load_reference(plain, fps=25), load_reference(packed, fps=25)
+    assert list(inflated) == list(whole) == ["AU01", "AU12"]
+    for name in whole:
+        assert [c.tobytes() for c in inflated[name]] == [c.tobytes() for c in whole[name]]
+
+
+def test_a_gzip_file_that_inflates_past_the_size_limit_is_refused(tmp_path, monkeypatch):
+    data = write(tmp_path / "of.csv", openface_lines(uniform_rows(400))).read_bytes()
+    packed = gzipped(tmp_path / "of.csv.gz", data)
+    monkeypatch.setattr("pikupiku_usd.reference._csv.MAX_CSV_BYTES", len(data) - 1)
+    assert packed.stat().st_size < len(data) - 1  # the file itself is under the limit: its content is not
+    with pytest.raises(ReferenceDataError, match=rf"of.csv.gz: more than the {len(data) - 1} bytes a reference CSV may have once decompressed"):
+        load_reference(packed, fps=25)
+    monkeypatch.setattr("pikupiku_usd.reference._csv.MAX_CSV_BYTES", len(data))  # exactly at it: read
+    assert [len(c) for c in load_reference(packed, fps=25)["AU01"]] == [400]
+
+
+def test_the_row_limit_holds_inside_a_gzip_file(tmp_path):
+    lines = openface_lines(uniform_rows(4))
+    lines[2] = lines[2] + ", " + "9" * (2 * MAX_ROW_CHARS)
+    packed = gzipped(tmp_path / "long.csv.gz", ("\n".join(lines) + "\n").encode())
+    with pytest.raises(ReferenceDataError, match=rf"long.csv.gz: line 3: a row longer than {MAX_ROW_CHARS} characters"):
+        load_reference(packed, fps=25)
+
+
+def test_a_damaged_gzip_file_is_one_error(tmp_path):
+    data = gzipped(tmp_path / "x", write(tmp_path / "of.csv", openface_lines(uniform_rows(400))).read_bytes()).read_bytes()
+    cut = tmp_path / "cut.csv.gz"
+    cut.write_bytes(data[: len(data) // 2])
+    with pytest.raises(ReferenceDataError, match=r"cut.csv.gz: a damaged gzip file \(.*\); compress the CSV again or give it uncompressed"):
+        load_reference(cut, fps=25)
+
+
+def test_only_csvs_may_come_compressed(tmp_path):
+    import io
+
+    import numpy as np
+
+    buffer = io.BytesIO()
+    np.save(buffer, np.zeros((10, 52), dtype=np.float32))
+    packed = gzipped(tmp_path / "scores.npy.gz", buffer.getvalue())
+    with pytest.raises(ReferenceDataError, match=r"scores.npy.gz: a gzip-compressed file that holds no OpenFace or Live Link Face CSV"):
+        load_reference(packed, fps=25)

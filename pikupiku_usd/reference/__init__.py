@@ -15,7 +15,8 @@ animation files by extension, as everywhere else in the tool) and the first that
 the file reads it with ``read(path, *, min_confidence, source_fps)``, which returns the
 format's label and its :class:`~.segments.SampleTable` list. Every format then ends in
 :func:`~.segments.to_segments` (filter, split, clip, resample). CSV files are read within
-the limits of :mod:`._csv`.
+the limits of :mod:`._csv`; a gzip-compressed CSV is read as the CSV it holds
+(:data:`GZIP_READERS`), decompressed as it is read.
 
 :mod:`.library` (which reference curves a channel draws on) builds on this package.
 """
@@ -33,6 +34,7 @@ from .. import formats
 from .._frames import as_frame_rate
 from ..errors import ReferenceDataError
 from . import animation, live_link_face, mediapipe, openface
+from ._csv import is_gzip, read_head
 from .arkit import ARKIT_BLENDSHAPES
 from .live_link_face import DEFAULT_TIMECODE_RATE, LIVE_LINK_FACE, TIMECODE_RATES
 from .mediapipe import MEDIAPIPE, MEDIAPIPE_BLENDSHAPES
@@ -54,6 +56,7 @@ __all__ = [
     "DEFAULT_SOURCE_FPS",
     "DEFAULT_TIMECODE_RATE",
     "GAP_FACTOR",
+    "GZIP_READERS",
     "LIVE_LINK_FACE",
     "MEDIAPIPE",
     "MEDIAPIPE_BLENDSHAPES",
@@ -78,6 +81,11 @@ READERS: tuple[tuple[Sniff, Reader], ...] = (
     (openface.sniff, openface.read),
     (live_link_face.sniff, live_link_face.read),
     (animation.sniff, animation.read),
+)
+#: The formats a gzip-compressed file may hold: the CSV ones, whose reader decompresses as it reads.
+GZIP_READERS: tuple[tuple[Sniff, Reader], ...] = (
+    (openface.sniff, openface.read),
+    (live_link_face.sniff, live_link_face.read),
 )
 
 # How much of a file the sniffs see.
@@ -201,8 +209,16 @@ def read_reference(
         raise ReferenceDataError(f"{path}: no such reference file; check the path")
     with open(path, "rb") as f:
         head = f.read(_SNIFF_BYTES)
-    read = next((reader for sniff, reader in READERS if sniff(path, head)), None)
+    compressed = is_gzip(head)
+    if compressed:
+        head = read_head(path, _SNIFF_BYTES)
+    read = next((reader for sniff, reader in (GZIP_READERS if compressed else READERS) if sniff(path, head)), None)
     if read is None:
+        if compressed:
+            raise ReferenceDataError(
+                f"{path}: a gzip-compressed file that holds no OpenFace or Live Link Face CSV; only those CSVs may be "
+                "given compressed: decompress other references"
+            )
         raise _unrecognised(path, head)
     kind, tables = read(path, min_confidence=min_confidence, source_fps=source_fps)
     segments: list[ReferenceSegment] = []

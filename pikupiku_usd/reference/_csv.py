@@ -10,17 +10,24 @@ not the file. Limits, each refused with an error naming the file and line:
 - a row of more than :data:`MAX_COLUMNS` cells (10,000);
 - more than :data:`~pikupiku_usd.reference.segments.MAX_VALUES` values (20 million) in the
   columns used.
+
+A gzip-compressed CSV (recognised by its first bytes, whatever its name) is read the same
+way, decompressed as it is read: no temporary file, and the size limit counts the
+decompressed bytes, so a small file that inflates past it stops there.
 """
 
 from __future__ import annotations
 
 import csv
+import gzip
+import io
 import math
 import operator
 import re
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Iterable, Iterator, Sequence, TextIO
+from typing import BinaryIO, Callable, Iterable, Iterator, Sequence, TextIO
 
 import numpy as np
 
@@ -33,6 +40,8 @@ MAX_CSV_BYTES = 1 << 30
 MAX_ROW_CHARS = 1 << 20
 #: Most cells in a row.
 MAX_COLUMNS = 10_000
+#: The first bytes of a gzip file.
+GZIP_MAGIC = b"\x1f\x8b"
 # Rows converted to float64 at a time.
 _BLOCK_ROWS = 4096
 # NaN as some C runtimes print it (Windows builds of OpenFace, for example).
@@ -87,6 +96,54 @@ def first_of_each(pairs: Iterable[tuple[str, int]]) -> list[tuple[str, int]]:
     return list(first.items())
 
 
+def is_gzip(head: bytes) -> bool:
+    """Whether a file's first bytes are those of a gzip file."""
+    return head.startswith(GZIP_MAGIC)
+
+
+class _Inflated(io.RawIOBase):
+    """A gzip file's decompressed bytes, refused past :data:`MAX_CSV_BYTES`, and a damaged
+    stream as the project's error."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self._gzip = gzip.open(path, "rb")
+        self.size = 0
+
+    def readable(self) -> bool:
+        return True
+
+    def readinto(self, buffer) -> int:
+        try:
+            count = self._gzip.readinto(buffer)
+        except (OSError, EOFError, zlib.error) as exc:
+            raise ReferenceDataError(f"{self.path}: a damaged gzip file ({exc}); compress the CSV again or give it uncompressed") from None
+        self.size += count
+        if self.size > MAX_CSV_BYTES:
+            raise ReferenceDataError(
+                f"{self.path}: more than the {MAX_CSV_BYTES} bytes a reference CSV may have once decompressed; split the "
+                "recording into shorter files or export only the columns used"
+            )
+        return count
+
+    def close(self) -> None:
+        self._gzip.close()
+        super().close()
+
+
+def _binary(path: Path) -> BinaryIO:
+    """The file's bytes, decompressed as they are read when it is gzip-compressed."""
+    with open(path, "rb") as f:
+        head = f.read(len(GZIP_MAGIC))
+    return io.BufferedReader(_Inflated(path)) if is_gzip(head) else open(path, "rb")
+
+
+def read_head(path: Path, size: int) -> bytes:
+    """The first ``size`` bytes of the file, decompressed when it is gzip-compressed (what the sniffs see)."""
+    with _binary(path) as f:
+        return f.read(size)
+
+
 class _RowBudget:
     """Feeds the csv reader lines, refusing a row that grows past :data:`MAX_ROW_CHARS`."""
 
@@ -134,7 +191,7 @@ def read_csv(path: Path, pick: Callable[[list[str]], Sequence[Column]]) -> CsvCo
     lines: list[int] = []
     # Undecodable bytes can only sit in text columns we do not use (the sniffed header is
     # CSV); in a used column they fail as a cell that does not parse, with its line.
-    with open(path, encoding="utf-8-sig", errors="replace", newline="") as f:
+    with io.TextIOWrapper(_binary(path), encoding="utf-8-sig", errors="replace", newline="") as f:
         budget = _RowBudget(path, f)
         reader = csv.reader(budget)
         try:
