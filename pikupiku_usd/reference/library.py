@@ -1,12 +1,14 @@
 """The reference library of a run: which reference curves each mapped channel draws on.
 
 It joins the map table (reference files, name matching) to the readers of this package,
-loading each file once per frame rate.
+loading each file once per frame rate. :meth:`ReferenceLibrary.built_in` is the built-in
+take alone (:mod:`.builtin`), one per process and way of matching names.
 """
 
 from __future__ import annotations
 
 import os
+import threading
 from pathlib import Path
 from typing import Any, NamedTuple, Sequence
 
@@ -14,7 +16,7 @@ import numpy as np
 
 from ..errors import ReferenceDataError
 from ..mapping import ChannelPlan, FacsMap, ReferenceSpec
-from . import load_reference
+from . import builtin, load_reference
 
 
 class Segment(NamedTuple):
@@ -42,6 +44,21 @@ class ReferenceLibrary:
                 f"{facs_map.label}: no reference motion given; list files under 'references:' in the map or pass --reference FILE"
             )
         return cls(specs, facs_map)
+
+    @classmethod
+    def built_in(cls, facs_map: FacsMap) -> "ReferenceLibrary":
+        """The built-in take alone, its curves matched to channels as ``facs_map`` matches names.
+
+        One library per process, file and ``match`` mode, shared by every run and shot (the
+        take is read once per frame rate).
+        """
+        key = (facs_map.match, builtin.path())
+        with _built_in_lock:
+            library = _built_in.get(key)
+            if library is None:
+                matching = FacsMap(path=None, channels={}, match=facs_map.match, label=builtin.LABEL)
+                library = _built_in[key] = cls([ReferenceSpec(path=key[1])], matching)
+        return library
 
     def __init__(self, specs: Sequence[ReferenceSpec], facs_map: FacsMap) -> None:
         self._specs = tuple(specs)
@@ -83,3 +100,7 @@ class ReferenceLibrary:
     def for_channel(self, plan: ChannelPlan, fps: float) -> list[np.ndarray]:
         """The curves a channel draws on."""
         return [seg.curve for seg in self.segments_for(plan, fps)]
+
+
+_built_in: dict[tuple[str, Path], ReferenceLibrary] = {}
+_built_in_lock = threading.Lock()
