@@ -316,6 +316,7 @@ _HINTS = {
     "coverage": "use 'skip' or 'detail'",
     "max_trace": "use a positive number (a fraction of the channel's range, for example 0.15), or 'none' to turn the check off",
     "couple": "use 'twins', 'none', or null for the mode's default",
+    "fallback": "use 'builtin' (detail what the references leave against the built-in take) or 'none'",
     "unmapped": "use 'keep' or 'error'",
     "match": "use 'normalized' or 'exact'",
     "idle_channels": "use 'keep' or 'detail'",

@@ -35,6 +35,9 @@ COVERAGES = ("skip", "detail")
 COUPLINGS = ("twins", "none")
 #: The default of ``couple`` in each mode (paper mode details every channel alone).
 COUPLE_BY_MODE = {"lively": "twins", "paper": "none"}
+#: ``fallback`` values: detail a channel the references leave as blocked against the built-in take, or leave it.
+BUILT_IN_FALLBACK = "builtin"
+FALLBACKS = (BUILT_IN_FALLBACK, "none")
 #: How ``max_trace`` is turned off (in the map and on the command line).
 OFF = "none"
 
@@ -97,12 +100,13 @@ class SamplerOptions:
 
 @dataclass(frozen=True, kw_only=True)
 class ChannelPolicy:
-    """What the pipeline decides for one channel around the sampler's output."""
+    """What the pipeline decides for one channel around the sampler's output (ALGORITHM.md rules 6-8)."""
 
     strength: float = _option(1.0, "blend of the result: 1 the detailed curve, 0 the blocked curve")
     coverage: str = _option("skip", "skip: leave a channel the references do not move (or need scaled > 3x) as blocked; detail: detail it anyway")
     max_trace: float | None = _option(0.15, "restore a channel whose RMS distance to the blocking exceeds this fraction of its range ('none': off)")
     couple: str | None = _option(None, "twins: detail left/right twins together where their blocking agrees; none: each alone (default: twins in lively, none in paper)")
+    fallback: str = _option(BUILT_IN_FALLBACK, "builtin: detail a channel the references leave as blocked (still, scale, trace) once more against the built-in take; none: leave it")
 
     def effective(self, mode: str) -> "ChannelPolicy":
         """The policy with ``couple``'s default for ``mode`` resolved."""

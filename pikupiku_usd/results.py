@@ -24,6 +24,9 @@ LEFT_AS_BLOCKED = {
     SCALE: ("the references would have to be scaled more than 3x to reach", "add a take that reaches their levels"),
     TRACE: ("whose detail strayed too far from the blocking (max_trace)", "add a take with motion at their levels, or raise --max-trace"),
 }
+#: Where a detailed channel's reference curves came from: the run's references (the map's and
+#: --reference), or the built-in take for a channel they left as blocked (ALGORITHM.md rule 8).
+REFERENCES, BUILT_IN = "references", "built-in"
 
 
 class Untouched(NamedTuple):
@@ -45,7 +48,8 @@ class ChannelResult:
     ``options`` are the effective options (defaults resolved for this curve), and
     ``range_scale`` the scale level match applied to the channel's reference (1: none).
     ``references`` are the channel's reference curves as loaded (before level match).
-    ``twin`` names the channel it was coupled with (ALGORITHM.md rule 7), if any.
+    ``twin`` names the channel it was coupled with (ALGORITHM.md rule 7), if any;
+    ``source`` says whose curves those are: :data:`REFERENCES` or :data:`BUILT_IN` (rule 8).
     """
 
     animation: str
@@ -62,6 +66,7 @@ class ChannelResult:
     quality: ChannelQuality | None = None
     policy: ChannelPolicy = field(default_factory=ChannelPolicy)
     twin: str | None = None
+    source: str = REFERENCES
 
     @property
     def change(self) -> float:
@@ -105,9 +110,9 @@ class RunSummary:
     twins_summary: TwinsSummary | None = None
 
     def text(self) -> str:
-        """The closing paragraph: what was done, a line per reason channels were left as blocked,
-        how alive the holds are, and how the twins move together."""
-        lines = [self._done(), *self.left_as_blocked()]
+        """The closing paragraph: what was done, which channels the built-in take filled, a line per
+        reason channels were left as blocked, how alive the holds are, and how the twins move together."""
+        lines = [self._done(), *self.filled_from_built_in(), *self.left_as_blocked()]
         if self.quality is not None:
             lines.append(self.quality.text())
         twins = self.twins_summary.text() if self.twins_summary is not None else None
@@ -123,6 +128,16 @@ class RunSummary:
             if names:
                 lines.append(f"Left as blocked: {len(names)} channel(s) {why} ({', '.join(names)}); {fix}")
         return lines
+
+    def filled_from_built_in(self) -> list[str]:
+        """``Filled from the built-in take: N channel(s) ... (names); ...``: the channels rule 8 detailed, if any."""
+        names = [f"{short_name(r.animation)}:{r.channel}" for r in self.results if r.source == BUILT_IN]
+        if not names:
+            return []
+        return [
+            f"Filled from the built-in take: {len(names)} channel(s) the references leave as blocked ({', '.join(names)}); "
+            "add a take that moves them, or pass --fallback none to leave them"
+        ]
 
     def _done(self) -> str:
         refs = ", ".join(self.references) if self.references else "none"
@@ -151,6 +166,7 @@ def report(summary: RunSummary, provenance: dict[str, Any]) -> dict[str, Any]:
             "options": r.options.record(),
             "policy": r.policy.record(),
             "twin": r.twin,
+            "source": r.source,
             "strength": r.strength,
             "range_scale": _json_number(r.range_scale),
             "frames": int(r.times.size),

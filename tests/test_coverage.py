@@ -88,7 +88,7 @@ def run(scene, *flags, name="out"):
 
 
 def test_a_channel_the_take_does_not_move_is_left_as_blocked_and_named(scene, capsys):
-    code, out, report = run(scene)
+    code, out, report = run(scene, "--fallback", "none")  # version 3: rule 8 (the built-in take) off
     err = capsys.readouterr().err
     assert code == 0
     (blocked,), (detailed,) = formats.read(scene / "blocked.usda"), formats.read(out)
@@ -101,7 +101,7 @@ def test_a_channel_the_take_does_not_move_is_left_as_blocked_and_named(scene, ca
     record = report["provenance"]["left_as_blocked"]
     assert list(record) == ["/Root/Skel/Anim mouthSmileLeft"] and record["/Root/Skel/Anim mouthSmileLeft"]["reason"] == "still"
     # coverage: detail details it anyway (the trace guard off too, so it stays detailed)
-    code, out, report = run(scene, "--coverage", "detail", "--max-trace", "none", name="anyway")
+    code, out, report = run(scene, "--coverage", "detail", "--max-trace", "none", "--fallback", "none", name="anyway")
     assert code == 0 and {c["channel"] for c in report["channels"]} == {"jawOpen", "mouthSmileLeft"}
     assert report["provenance"]["left_as_blocked"] == {}
 

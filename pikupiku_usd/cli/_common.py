@@ -68,6 +68,7 @@ _SAMPLER_FLAGS = {
     "coverage": dict(choices=opts.COVERAGES),
     "max_trace": dict(type=positive_or_off, metavar="E"),
     "couple": dict(choices=opts.COUPLINGS),
+    "fallback": dict(choices=opts.FALLBACKS),
 }
 
 
@@ -171,6 +172,8 @@ class Progress:
             from tqdm import tqdm
 
             self.bar = tqdm(total=total, desc=self.desc, unit=self.unit, file=sys.stderr, leave=False)
+        if total != self.bar.total:  # a second pass (the built-in take) adds channels
+            self.bar.total = total
         self.bar.update(done - self.bar.n)
 
     def close(self) -> None:

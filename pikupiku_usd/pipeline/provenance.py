@@ -13,6 +13,7 @@ from typing import Any, Sequence
 
 from .. import __version__
 from ..mapping import FacsMap
+from ..reference import builtin
 from ..results import LEFT_AS_BLOCKED, ChannelResult, Untouched
 
 #: read size of the content hashes
@@ -40,6 +41,7 @@ def channel_record(result: ChannelResult) -> dict[str, Any]:
         "strength": result.strength,
         "range_scale": float(result.range_scale),
         "twin": result.twin,
+        "source": result.source,
     }
 
 
@@ -56,10 +58,12 @@ def provenance(
     """The provenance record of one output.
 
     ``input``, ``map`` and each of ``references`` carry the file's path and content
-    hash; ``run`` the run-wide options (seed, fps, options given on the command line);
-    ``channels`` every detailed channel's effective options and range scale, keyed
-    ``"ANIMATION CHANNEL"``; ``left_as_blocked`` every channel ALGORITHM.md rule 6 left as
-    blocked, with its reason (``still``, ``scale``, ``trace``), keyed the same way.
+    hash, ``built_in_take`` the built-in take's name, place in the package and content
+    hash (ALGORITHM.md rule 8 may draw on it); ``run`` the run-wide options (seed, fps,
+    options given on the command line); ``channels`` every detailed channel's effective
+    options, range scale and source (``references`` or ``built-in``), keyed
+    ``"ANIMATION CHANNEL"``; ``left_as_blocked`` every channel rule 6 left as blocked (and
+    rule 8 did not fill), with its reason (``still``, ``scale``, ``trace``), keyed the same way.
     """
     return {
         "tool": "pikupiku-usd",
@@ -68,6 +72,7 @@ def provenance(
         "input": {"path": str(input_path), "sha256": sha256_of(input_path)},
         "map": {"path": facs_map.label, "sha256": sha256_of(facs_map.path) if facs_map.path else None},
         "references": [{"path": str(p), "sha256": sha256_of(p)} for p in reference_paths],
+        "built_in_take": builtin.record(),
         "run": run,
         "channels": {f"{r.animation} {r.channel}": channel_record(r) for r in results},
         "left_as_blocked": {

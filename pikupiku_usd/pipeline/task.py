@@ -53,24 +53,26 @@ class ShotResult:
 
 
 def run_digests(facs_map: FacsMap, options: RunOptions) -> dict[str, Any]:
-    """The content hashes of what every shot of a run shares: the map and each reference file.
+    """The content hashes of what every shot of a run shares: the map, each reference file and the built-in take.
 
     Computed once per batch (the provenance of each output records them too).
     """
+    from ..reference import builtin
     from .provenance import sha256_of
 
     references = [s.path for s in facs_map.references] + list(options.references)
     return {
         "map": sha256_of(facs_map.path) if facs_map.path else None,
         "references": [[str(p), sha256_of(p)] for p in references],
+        "built_in_take": builtin.sha256(),
     }
 
 
 def expected_provenance(shot: Shot, facs_map: FacsMap, options: RunOptions, digests: Mapping[str, Any]) -> dict[str, Any]:
     """The parts of the provenance an up-to-date output of ``shot`` records.
 
-    The tool version, the content hashes of the input, the map and every reference
-    file (``digests``: :func:`run_digests`), and the run's effective options: what
+    The tool version, the content hashes of the input, the map, every reference
+    file and the built-in take (``digests``: :func:`run_digests`), and the run's effective options: what
     decides the output's bytes besides the paths. (The command line as typed is not
     compared: the same options in another order give the same output.)
     """
@@ -82,6 +84,7 @@ def expected_provenance(shot: Shot, facs_map: FacsMap, options: RunOptions, dige
         "input": sha256_of(shot.input),
         "map": digests["map"],
         "references": digests["references"],
+        "built_in_take": digests["built_in_take"],
         "run": run_record(facs_map, options),
     }
 
@@ -93,6 +96,7 @@ def _recorded(record: Mapping[str, Any]) -> dict[str, Any]:
         "input": (record.get("input") or {}).get("sha256"),
         "map": (record.get("map") or {}).get("sha256"),
         "references": [[r.get("path"), r.get("sha256")] for r in record.get("references") or []],
+        "built_in_take": (record.get("built_in_take") or {}).get("sha256"),
         "run": record.get("run"),
     }
 
