@@ -26,9 +26,11 @@ def inspect_file(
     Animation files (by extension) give ``kind: "animation"`` with, per animation,
     its channels, frame count, frame rate and time range; with ``map_path`` each
     channel also gets its action unit, whether it would be detailed, the frames of
-    reference data it would draw on, and whether those references cover it
-    (ALGORITHM.md rule 6: they move it, and the level match scales them at most 3x; the
-    trace guard is only known after a run). Any other file is read as reference motion
+    reference data it would draw on, whether those references cover it (ALGORITHM.md
+    rule 6: they move it, and the level match scales them at most 3x; the trace guard is
+    only known after a run) and, where they do not, whether the built-in take will
+    (rule 8): ``source`` is ``references``, ``built-in`` or None (left as blocked), and
+    ``reason`` says why the references leave it. Any other file is read as reference motion
     and gives ``kind: "reference"`` with its channels, segments and frames at ``fps``.
     """
     path = Path(path)
@@ -49,8 +51,7 @@ def _inspect_animation(path, *, map_path, fps, references, allow_external_uris) 
     }
     facs_map = library = None
     if map_path is not None:
-        from .mapping import IDLE_REASON, load_map, skips_idle
-        from .pipeline.coverage import coverage
+        from .mapping import load_map
         from .reference.library import ReferenceLibrary
 
         facs_map = load_map(map_path)
@@ -68,36 +69,53 @@ def _inspect_animation(path, *, map_path, fps, references, allow_external_uris) 
         }
         if facs_map is not None:
             plan = facs_map.plan(anim.channels, animation=anim.name)
-            rows = []
-            for ch in plan.detailed:
-                segments = library.for_channel(ch, anim.fps)
-                blocked = anim.channel(ch.channel)
-                idle = skips_idle(facs_map, blocked)
-                found = coverage(blocked, segments, ch.options, ch.policy.effective(ch.options.mode)) if segments else None
-                reason = IDLE_REASON if idle else ("no reference data" if found is None else found.reason)
-                rows.append({
-                    "channel": ch.channel,
-                    "action_unit": ch.action_unit,
-                    "detailed": reason is None,
-                    "reason": reason,
-                    "coverage": found.detail() if found is not None else None,
-                    "range_scale": found.scale if found is not None else None,
-                    "window": ch.options.window,
-                    "alpha": ch.options.alpha,
-                    "strength": ch.strength,
-                    "reference_segments": len(segments),
-                    "reference_frames": int(sum(len(s) for s in segments)),
-                })
+            rows = [_mapping_row(anim, ch, facs_map, library) for ch in plan.detailed]
             for channel, why in plan.untouched:
                 rows.append({
-                    "channel": channel, "action_unit": None, "detailed": False, "reason": why, "coverage": None,
-                    "range_scale": None, "window": None, "alpha": None, "strength": None,
-                    "reference_segments": 0, "reference_frames": 0,
+                    "channel": channel, "action_unit": None, "detailed": False, "source": None, "reason": why,
+                    "coverage": None, "built_in_coverage": None, "range_scale": None, "window": None, "alpha": None,
+                    "strength": None, "reference_segments": 0, "reference_frames": 0,
                 })
             order = {c: i for i, c in enumerate(anim.channels)}
             entry["mapping"] = sorted(rows, key=lambda r: order[r["channel"]])
         report["animations"].append(entry)
     return report
+
+
+def _mapping_row(anim, ch, facs_map, library) -> dict[str, Any]:
+    """What a run would do with one mapped channel, before the trace guard (rules 6 and 8)."""
+    from .mapping import IDLE_REASON, skips_idle
+    from .options import BUILT_IN_FALLBACK
+    from .pipeline.coverage import coverage
+    from .reference.library import ReferenceLibrary
+    from .results import BUILT_IN, REFERENCES
+
+    segments = library.for_channel(ch, anim.fps)
+    blocked = anim.channel(ch.channel)
+    policy = ch.policy.effective(ch.options.mode)
+    found = coverage(blocked, segments, ch.options, policy) if segments else None
+    reason = IDLE_REASON if skips_idle(facs_map, blocked) else ("no reference data" if found is None else found.reason)
+    source, built_in = (REFERENCES if reason is None else None), None
+    if found is not None and not found.covered and reason == found.reason and policy.fallback == BUILT_IN_FALLBACK:
+        take = ReferenceLibrary.built_in(facs_map).for_channel(ch, anim.fps)
+        again = coverage(blocked, take, ch.options, policy) if take else None
+        built_in = again.detail() if again is not None else "the built-in take has no curve for it"
+        source = BUILT_IN if again is not None and again.covered else None
+    return {
+        "channel": ch.channel,
+        "action_unit": ch.action_unit,
+        "detailed": source is not None,
+        "source": source,
+        "reason": reason,
+        "coverage": found.detail() if found is not None else None,
+        "built_in_coverage": built_in,
+        "range_scale": found.scale if found is not None else None,
+        "window": ch.options.window,
+        "alpha": ch.options.alpha,
+        "strength": ch.strength,
+        "reference_segments": len(segments),
+        "reference_frames": int(sum(len(s) for s in segments)),
+    }
 
 
 def _inspect_reference(path: Path, *, fps: float) -> dict[str, Any]:
@@ -137,14 +155,21 @@ def format_report(report: dict[str, Any]) -> str:
         )
         if "mapping" in anim:
             for row in anim["mapping"]:
-                if row["detailed"]:
+                built_in = f"; the built-in take: {row['built_in_coverage']}" if row["built_in_coverage"] else ""
+                if row["source"] == "references":
                     lines.append(
                         f"    {row['channel']:<28} -> {row['action_unit'] or '(by name)':<9} "
                         f"N={row['window']} alpha={row['alpha']:g} reference {row['reference_frames']} frames "
                         f"in {row['reference_segments']} segment(s); {row['coverage']}"
                     )
+                elif row["detailed"]:
+                    lines.append(
+                        f"    {row['channel']:<28} -> {row['action_unit'] or '(by name)':<9} "
+                        f"N={row['window']} alpha={row['alpha']:g} from the built-in take (the references leave it: "
+                        f"{row['reason']}: {row['coverage']}){built_in}"
+                    )
                 elif row["coverage"] is not None:
-                    lines.append(f"    {row['channel']:<28}    left as blocked ({row['reason']}: {row['coverage']})")
+                    lines.append(f"    {row['channel']:<28}    left as blocked ({row['reason']}: {row['coverage']}){built_in}")
                 else:
                     lines.append(f"    {row['channel']:<28}    untouched ({row['reason']})")
         else:

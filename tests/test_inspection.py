@@ -39,26 +39,31 @@ def test_animation_report_with_map(files):
     assert rows["jawOpen"]["reference_frames"] == 300 and rows["jawOpen"]["reference_segments"] == 1
     assert rows["mouthSmileLeft"]["alpha"] == 0.8 and rows["mouthSmileLeft"]["window"] == 9
     assert rows["eyeBlinkLeft"] == {
-        "channel": "eyeBlinkLeft", "action_unit": None, "detailed": False, "reason": "null in map", "coverage": None,
-        "range_scale": None, "window": None, "alpha": None, "strength": None, "reference_segments": 0, "reference_frames": 0,
+        "channel": "eyeBlinkLeft", "action_unit": None, "detailed": False, "source": None, "reason": "null in map",
+        "coverage": None, "built_in_coverage": None, "range_scale": None, "window": None, "alpha": None,
+        "strength": None, "reference_segments": 0, "reference_frames": 0,
     }
     assert rows["jawOpen"]["coverage"].startswith("covered") and rows["jawOpen"]["reason"] is None
+    assert rows["jawOpen"]["source"] == "references" and rows["jawOpen"]["built_in_coverage"] is None
     assert report["references"] == [str(files / "ref.csv")]
 
 
 def test_inspect_says_which_channels_the_references_cover(files, capsys):
     # AU12 rests at 0.02 and never moves (still); AU26 moves from 0 to 0.1, so the blocked
-    # 0.6 needs it scaled x6.3 (scale); both are then left as blocked, before any run.
+    # 0.6 needs it scaled x6.3 (scale); with --fallback none both are then left as blocked,
+    # before any run.
     lines = ["frame, face_id, timestamp, confidence, success, AU12_r, AU26_r"]
     lines += [f"{i + 1}, 0, {i / 30!r}, 0.98, 1, 0.10, {0.5 * (i % 60 < 30):.2f}" for i in range(300)]
     (files / "flat.csv").write_text("\n".join(lines) + "\n")
-    (files / "flat.yaml").write_text((files / "map.yaml").read_text().replace("ref.csv", "flat.csv"))
+    text = (files / "map.yaml").read_text().replace("ref.csv", "flat.csv")
+    (files / "flat.yaml").write_text(text.replace("defaults: {", "defaults: {fallback: none, "))
     report = inspect_file(files / "blocked.usda", map_path=files / "flat.yaml")
     rows = {r["channel"]: r for r in report["animations"][0]["mapping"]}
     assert (rows["mouthSmileLeft"]["detailed"], rows["mouthSmileLeft"]["reason"]) == (False, "still")
     assert "do not move it" in rows["mouthSmileLeft"]["coverage"] and rows["mouthSmileLeft"]["range_scale"] == 1.0
     assert (rows["jawOpen"]["detailed"], rows["jawOpen"]["reason"]) == (False, "scale")
     assert rows["jawOpen"]["range_scale"] == pytest.approx(1.05 * 0.6 / 0.1, rel=1e-6)
+    assert all(rows[c]["source"] is None and rows[c]["built_in_coverage"] is None for c in ("jawOpen", "mouthSmileLeft"))
     assert main(["inspect", str(files / "blocked.usda"), "--map", str(files / "flat.yaml")]) == 0
     out = capsys.readouterr().out
     assert "mouthSmileLeft" in out and "left as blocked (still: the references do not move it" in out
@@ -67,6 +72,30 @@ def test_inspect_says_which_channels_the_references_cover(files, capsys):
     (files / "flat.yaml").write_text((files / "flat.yaml").read_text().replace("defaults: {", "defaults: {coverage: detail, "))
     rows = {r["channel"]: r for r in inspect_file(files / "blocked.usda", map_path=files / "flat.yaml")["animations"][0]["mapping"]}
     assert rows["jawOpen"]["detailed"] and rows["mouthSmileLeft"]["detailed"]
+
+
+def test_inspect_says_which_channels_the_built_in_take_will_cover(files, capsys):
+    # As above, but with the default fallback: the built-in take (a Live Link Face take with
+    # jawOpen and mouthSmileLeft by name) moves both, at levels that need no 3x scale.
+    lines = ["frame, face_id, timestamp, confidence, success, AU12_r, AU26_r"]
+    lines += [f"{i + 1}, 0, {i / 30!r}, 0.98, 1, 0.10, {0.5 * (i % 60 < 30):.2f}" for i in range(300)]
+    (files / "flat.csv").write_text("\n".join(lines) + "\n")
+    (files / "flat.yaml").write_text((files / "map.yaml").read_text().replace("ref.csv", "flat.csv"))
+    rows = {r["channel"]: r for r in inspect_file(files / "blocked.usda", map_path=files / "flat.yaml")["animations"][0]["mapping"]}
+    for channel, reason in (("mouthSmileLeft", "still"), ("jawOpen", "scale")):
+        row = rows[channel]
+        assert (row["detailed"], row["source"], row["reason"]) == (True, "built-in", reason), row
+        assert row["built_in_coverage"].startswith("covered")
+    assert rows["eyeBlinkLeft"]["source"] is None  # null in the map: nothing to fall back for
+    assert main(["inspect", str(files / "blocked.usda"), "--map", str(files / "flat.yaml")]) == 0
+    out = capsys.readouterr().out
+    assert "from the built-in take (the references leave it: still: the references do not move it" in out
+    assert "from the built-in take (the references leave it: scale: " in out
+    # fallback: none on one channel's entry: that one stays as blocked
+    (files / "flat.yaml").write_text((files / "flat.yaml").read_text().replace("jawOpen: AU26", "jawOpen: {au: AU26, fallback: none}"))
+    rows = {r["channel"]: r for r in inspect_file(files / "blocked.usda", map_path=files / "flat.yaml")["animations"][0]["mapping"]}
+    assert (rows["jawOpen"]["detailed"], rows["jawOpen"]["source"]) == (False, None)
+    assert rows["mouthSmileLeft"]["source"] == "built-in"
 
 
 def test_reference_report(files):
