@@ -219,6 +219,21 @@ def test_skip_existing_redoes_only_what_changed(capsys, farm):
     openface_csv(farm / "ref.csv", seed=3)
     code, _, err = run(capsys, *args)
     assert "4 done, 0 failed, 0 skipped" in err
+    # another built-in take (ALGORITHM.md rule 8; a new package): every shot is redone
+    import gzip
+
+    from pikupiku_usd.reference import builtin
+
+    other = farm / "other_take.csv.gz"
+    other.write_bytes(gzip.compress(gzip.decompress(builtin.PATH.read_bytes()).replace(b"0.1", b"0.2", 1), mtime=0))
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(builtin, "PATH", other)
+        code, _, err = run(capsys, *args)
+        assert "4 done, 0 failed, 0 skipped" in err
+        code, _, err = run(capsys, *args)
+        assert "0 done, 0 failed, 4 skipped" in err
+    code, _, err = run(capsys, *args)  # and back
+    assert "4 done, 0 failed, 0 skipped" in err
     # other options: redone; a damaged output: redone
     code, _, err = run(capsys, *args, "--seed", "5")
     assert "4 done, 0 failed, 0 skipped" in err

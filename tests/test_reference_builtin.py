@@ -70,3 +70,4 @@ def test_a_package_without_it_says_so(monkeypatch, tmp_path):
     monkeypatch.setattr(builtin, "PATH", tmp_path / "gone.csv.gz")
     with pytest.raises(ReferenceDataError, match=r"gone.csv.gz: the built-in take .* is missing from the installed package; reinstall pikupiku-usd, or pass --fallback none"):
         builtin.path()
+    assert builtin.sha256() is None  # the provenance of a run that never reads it records none

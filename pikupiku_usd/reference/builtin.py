@@ -14,6 +14,7 @@ from __future__ import annotations
 import functools
 import gzip
 import hashlib
+import zlib
 from pathlib import Path
 from typing import Any
 
@@ -46,11 +47,16 @@ def path() -> Path:
     return PATH
 
 
-def sha256() -> str:
-    """The SHA-256 of the CSV the packaged file holds: that of the original take."""
-    found = path()
-    stat = found.stat()
-    return _digest(found, stat.st_mtime_ns, stat.st_size)
+def sha256() -> str | None:
+    """The SHA-256 of the CSV the packaged file holds (that of the original take), or None without it.
+
+    None rather than an error: a run with ``fallback: none`` records it but never reads it.
+    """
+    try:
+        stat = PATH.stat()
+        return _digest(PATH, stat.st_mtime_ns, stat.st_size)
+    except (OSError, EOFError, zlib.error):
+        return None
 
 
 @functools.lru_cache(maxsize=4)
