@@ -24,6 +24,7 @@ tongueOut         (no curve)          no reference data at all: no fallback
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -283,3 +284,64 @@ def test_fallback_none_on_the_command_line(scene, capsys):
     np.testing.assert_allclose(formats.read(out)[0].weights, weights, rtol=0, atol=1e-7)  # float32 in the file
     code, _, _ = run(scene, "--fallback", "sometimes", name="bad")
     assert code == 2 and "argument --fallback: invalid choice: 'sometimes'" in capsys.readouterr().err
+
+
+# ---------------------------------------------------------------------------
+# The sample with each real take that is not the sample's, alone
+
+SAMPLES = Path(__file__).resolve().parents[1] / "sample_assets"
+#: the Live Link Face takes of $PIKUPIKU_REFDATA/arkit_csv other than the sample's (SOURCES.md, section 4)
+OTHER_TAKES = ("llf_jmtechart_MySlate_3_Jason_Millers_iPhone", "llf_neurosync_Angry_MySlate_165_iPhone_cal",
+               "llf_neurosync_Fearful_MySlate_161_iPhone_cal", "llf_neurosync_Sad_MySlate_167_iPhone_cal")
+
+
+def made_of(detailed: np.ndarray, blocked: np.ndarray, curves: list[np.ndarray]) -> bool:
+    """Every frame is a value of the curves as the level match (rule 5) brings them to this blocking (float32 in the file)."""
+    allowed = np.unique(np.concatenate([level_match(blocked, curves).apply(c) for c in curves]))
+    idx = np.clip(np.searchsorted(allowed, detailed), 1, len(allowed) - 1)
+    return bool(np.minimum(np.abs(detailed - allowed[idx - 1]), np.abs(detailed - allowed[idx])).max() < 1e-6)
+
+
+@pytest.mark.refdata
+@pytest.mark.parametrize("take", OTHER_TAKES)
+def test_the_sample_with_another_take_alone_is_filled_from_it_or_the_built_in_take(take, refdata, tmp_path, capsys):
+    path = refdata / "arkit_csv" / f"{take}.csv"
+    text = (SAMPLES / "facs_map.yaml").read_text()
+    (tmp_path / "map.yaml").write_text(text.replace("  - reference/llf_alexdjulin_alex_rom_3.csv", f"  - {json.dumps(str(path))}"))
+    outputs = {}
+    for name, flags in (("default", ()), ("v3", ("--fallback", "none"))):
+        out, report = tmp_path / f"{name}.usda", tmp_path / f"{name}.json"
+        code = main([str(SAMPLES / "blocked_emotions.usda"), str(out), "--map", str(tmp_path / "map.yaml"),
+                     "--report", str(report), *flags])
+        outputs[name] = (formats.read(out), json.loads(report.read_text()), capsys.readouterr().err)
+        assert code == 0, outputs[name][2]
+    blocked = formats.read(SAMPLES / "blocked_emotions.usda")
+    (detailed, report, err), (v3, v3_report, v3_err) = outputs["default"], outputs["v3"]
+    rule_6 = ("still", "scale", "trace")
+    assert [u for u in report["untouched"] if u["reason"] in rule_6] == []  # every channel detailed, from one take or the other
+    sources = {(c["animation"], c["channel"]): c["source"] for c in report["channels"]}
+    built_in = [key for key, source in sources.items() if source == "built-in"]
+    assert len(sources) == 32 and built_in  # this take leaves channels to the built-in take
+    take_curves, own_curves = load_reference(path, fps=FPS), load_reference(SAMPLE_TAKE, fps=FPS)
+    for b, d in zip(blocked, detailed):
+        for c in b.channels:
+            if (b.name, c) not in sources:
+                continue
+            before, after = b.channel(c), d.channel(c)
+            error = np.sqrt(np.mean((after - before) ** 2)) / max(before.max() - before.min(), 0.1)
+            assert error <= 0.15 + 1e-6, (b.name, c, error)  # none off by more than 0.15
+            curves = (own_curves if sources[(b.name, c)] == "built-in" else take_curves)[c]
+            assert made_of(after, before, curves), (b.name, c, sources[(b.name, c)])
+    # every channel from the built-in take named, on one line
+    (line,) = [ln for ln in err.splitlines() if ln.startswith("Filled from the built-in take: ")]
+    named = line.split(" leave as blocked (", 1)[1].split("); ", 1)[0].split(", ")
+    from pikupiku_usd.model import short_name
+
+    assert named == [f"{short_name(a)}:{c}" for a, c in built_in]
+    # --fallback none: version 3, which leaves exactly those as blocked and details the others alike, bit for bit
+    assert {(u["animation"], u["channel"]) for u in v3_report["untouched"] if u["reason"] in rule_6} == set(built_in)
+    assert {c["source"] for c in v3_report["channels"]} == {"references"} and "Filled from" not in v3_err
+    for b, d, o in zip(blocked, detailed, v3):
+        for c in b.channels:
+            expected = b.channel(c) if (b.name, c) in built_in or (b.name, c) not in sources else d.channel(c)
+            assert o.channel(c).tobytes() == expected.tobytes(), (b.name, c)

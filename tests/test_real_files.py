@@ -249,18 +249,21 @@ def run_case(case: Case, refdata: Path, folder: Path, *, output: str | None = No
 
 #: Version 3's safety off (ALGORITHM.md rule 6): every mapped channel the animator moved is detailed.
 UNGUARDED = ("--coverage", "detail", "--max-trace", "none")
+#: Version 3: no fallback to the built-in take (rule 8).
+VERSION_3 = ("--fallback", "none")
 
 
 @pytest.fixture(scope="module")
 def runs(refdata, tmp_path_factory):
-    """One CLI run per case (and one with rule 6 off), shared by the checks below."""
+    """One CLI run per case (and one with rule 6 off, one without rule 8), shared by the checks below."""
     done: dict[tuple[str, bool], Run] = {}
 
-    def get(case: Case, unguarded: bool = False) -> Run:
-        key = (case.id, unguarded)
+    def get(case: Case, unguarded: bool = False, fallback: bool = True) -> Run:
+        key = (case.id, unguarded, fallback)
         if key not in done:
-            folder = tmp_path_factory.mktemp(case.id + ("-unguarded" if unguarded else ""))
-            done[key] = run_case(case, refdata, folder, extra=UNGUARDED if unguarded else ())
+            folder = tmp_path_factory.mktemp(case.id + ("-unguarded" if unguarded else "") + ("" if fallback else "-v3"))
+            extra = (UNGUARDED if unguarded else ()) + (() if fallback else VERSION_3)
+            done[key] = run_case(case, refdata, folder, extra=extra)
         return done[key]
 
     return get
@@ -356,11 +359,17 @@ def test_cli_details_real_file(case, runs):
     summary = [line for line in lines if line.startswith("Detailed ")]
     holds = [line for line in lines if line.startswith("Holds: ")]
     left_lines = [line for line in lines if line.startswith("Left as blocked: ")]
+    filled_lines = [line for line in lines if line.startswith("Filled from the built-in take: ")]
     twins = [line for line in lines if line.startswith("Twins: ")]
     notices = [line for line in lines if line.startswith("pikupiku-usd: compiling the sampler")]
     warned = [line for line in lines if line.startswith("pikupiku-usd: warning: ")]
-    assert len(summary) == 1 and len(holds) == 1 and len(twins) <= 1, run.stderr
-    assert len(summary) + len(holds) + len(left_lines) + len(twins) + len(notices) + len(warned) == len(lines), run.stderr
+    assert len(summary) == 1 and len(holds) == 1 and len(twins) <= 1 and len(filled_lines) <= 1, run.stderr
+    assert len(summary) + len(holds) + len(left_lines) + len(filled_lines) + len(twins) + len(notices) + len(warned) == len(lines), run.stderr
+    # ALGORITHM.md rule 8: every channel filled from the built-in take is named on its one line
+    built_in = [c["channel"] for c in run.report["channels"] if c["source"] == "built-in"]
+    assert len(filled_lines) == bool(built_in)
+    for channel in built_in:
+        assert f":{channel}," in filled_lines[0] or f":{channel})" in filled_lines[0], (channel, filled_lines)
     # one line per reason rule 6 left channels as blocked, naming each of them
     assert len(left_lines) == len(set(run.left_as_blocked.values())), (left_lines, run.left_as_blocked)
     for (animation, channel), reason in run.left_as_blocked.items():
@@ -577,12 +586,20 @@ def test_inspect_json_with_the_map_of_a_real_file(case, refdata, tmp_path, runs)
     assert list(rows) == entry["channels"]
     (anim,) = formats.read(src)
     # inspect says before the run what rule 6's coverage check will leave as blocked (the trace
-    # guard is known only after it)
-    run = runs(case)
-    uncovered = {c for (_, c), why in run.left_as_blocked.items() if why in ("still", "scale")}
-    assert sorted(c for c, r in rows.items() if r["detailed"]) == sorted(set(expected_detailed(case, anim)) - uncovered)
-    assert {c: r["reason"] for c, r in rows.items() if r["reason"] in ("still", "scale")} == {
-        c: why for (_, c), why in run.left_as_blocked.items() if why in ("still", "scale")}
+    # guard is known only after it), with version 3's rules (--fallback none) ...
+    run, version_3 = runs(case), runs(case, fallback=False)
+    uncovered = {c: why for (_, c), why in version_3.left_as_blocked.items() if why in ("still", "scale")}
+    assert {c: r["reason"] for c, r in rows.items() if r["reason"] in ("still", "scale")} == uncovered
+    # ... and which of those the built-in take will cover (rule 8): every one the run filled, and
+    # any other only where the built-in detail then strayed (the trace guard)
+    from_built_in = {c for c, r in rows.items() if r["source"] == "built-in"}
+    filled = {c["channel"] for c in run.report["channels"] if c["source"] == "built-in"}
+    assert from_built_in <= set(uncovered) and filled & set(uncovered) <= from_built_in
+    details = {u["channel"]: u["detail"] for u in run.report["untouched"]}
+    for channel in from_built_in - filled:
+        assert "does not fill it either (trace: " in details[channel], (channel, details[channel])
+    assert sorted(c for c, r in rows.items() if r["detailed"]) == sorted(set(expected_detailed(case, anim)) - (set(uncovered) - from_built_in))
+    assert all(rows[c]["source"] is None and rows[c]["built_in_coverage"] for c in set(uncovered) - from_built_in)
     mapped = set(expected_mapped(case, anim.channels))
     for channel, row in rows.items():
         assert row["action_unit"] == (case.channels.get(arkit_spelling(channel)) if channel in mapped else None)
