@@ -11,13 +11,15 @@ map's ``references:``:
 
 and prints three tables:
 
-1. **Takes** (ALGORITHM.md version 3): per reference, with version 3's defaults and with its
-   safety off (``couple: none``, ``coverage: detail``, ``max_trace: none``: version 2 but for the
-   level match where a take's p1 > 0), the channels detailed / left as blocked, the trace error
-   ``RMS(s - b) / max(range, 0.1)`` mean and worst over every channel considered (a channel left as
-   blocked counts 0), the channels off by more than 0.3, the frozen hold frames (mean over the
-   detailed channels) and the twins' step correlation (mean over the pairs both detailed; the
-   reference's own beside it).
+1. **Takes** (ALGORITHM.md versions 3 and rule 8): per reference, with the defaults (version 3
+   and the fallback to the built-in take), with ``fallback: none`` (version 3) and with the safety
+   off (``couple: none``, ``coverage: detail``, ``max_trace: none``: version 2 but for the level
+   match where a take's p1 > 0), the channels detailed from the take / from the built-in take /
+   left as blocked, the trace error ``RMS(s - b) / max(range, 0.1)`` mean and worst over every
+   channel considered (a channel left as blocked counts 0), the channels off by more than 0.3, the
+   frozen hold frames (mean over the detailed channels) and the twins' step correlation (mean over
+   the pairs both detailed, from one source or two; the reference's own beside it, where the pair
+   has one).
 2. **Modes**: paper mode, lively mode and a parametric baseline, the equivalent of Blender's
    F-Curve "Noise" modifier (the blocked curve plus fractal value noise, seeded per channel, scaled
    to lively mode's RMS deviation on the same channel), on the sample take and the OpenFace set,
@@ -57,8 +59,10 @@ SAMPLE = REPO / "sample_assets" / "blocked_emotions.usda"
 MAP = REPO / "sample_assets" / "facs_map.yaml"
 SAMPLE_TAKE = "llf_alexdjulin_alex_rom_3.csv"
 
-#: Version 3's safety off: every channel detailed, each alone, never restored.
-SAFETY_OFF = {"couple": "none", "coverage": "detail", "max_trace": "none"}
+#: Version 3: no fallback to the built-in take (ALGORITHM.md rule 8).
+VERSION_3 = {"fallback": "none"}
+#: Version 3's safety off: every channel detailed, each alone, never restored (so nothing to fall back for).
+SAFETY_OFF = {"couple": "none", "coverage": "detail", "max_trace": "none", "fallback": "none"}
 #: Every channel detailed (the modes table), twins as the mode has them.
 EVERY_CHANNEL = {"coverage": "detail", "max_trace": "none"}
 #: A channel whose trace error is above this is "off".
@@ -107,6 +111,7 @@ class Outcome:
     blocked: dict
     final: dict  # the output (the blocked curve where left as blocked)
     left: dict  # name -> reason (rule 6)
+    sources: dict  # name -> "references" | "built-in", the detailed channels
     qualities: tuple[tuple[str, ChannelQuality], ...]  # the detailed channels
     twins: tuple
     fps: float
@@ -136,6 +141,7 @@ def detail_sample(files: list[Path] | None, overrides: dict) -> Outcome:
         blocked=blocked,
         final=final,
         left=left,
+        sources={name(r.animation, r.channel): r.source for r in done.results},
         qualities=tuple((name(r.animation, r.channel), r.quality) for r in done.results),
         twins=done.twins,
         fps=animations[0].fps,
@@ -151,8 +157,8 @@ def _f(value: float | None, digits: int = 3) -> str:
 
 
 TAKES_HEADER = (
-    "| reference | version | channels detailed / left | trace mean / worst | off by > 0.3 | frozen holds | twins (reference) |\n"
-    "|---|---|---|---|---|---|---|"
+    "| reference | version | channels from the take / built-in / left | trace mean / worst | off by > 0.3 | frozen holds "
+    "| twins (reference) |\n|---|---|---|---|---|---|---|"
 )
 
 
@@ -164,8 +170,9 @@ def takes_row(label: str, version: str, outcome: Outcome) -> str:
     left = len(outcome.left)
     reasons = ", ".join(f"{sum(r == why for r in outcome.left.values())} {why}" for why in LEFT_AS_BLOCKED
                         if why in outcome.left.values())
+    built_in = sum(source == "built-in" for source in outcome.sources.values())
     return (
-        f"| {label} | {version} | {len(outcome.names) - left} / {left}{f' ({reasons})' if reasons else ''} "
+        f"| {label} | {version} | {len(outcome.sources) - built_in} / {built_in} / {left}{f' ({reasons})' if reasons else ''} "
         f"| {_f(float(np.mean(errors)))} / {_f(float(np.max(errors)))} | {sum(e > OFF for e in errors)} "
         f"| {_f(frozen)} | {twin_text} |"
     )
@@ -291,12 +298,14 @@ def main(argv: list[str] | None = None) -> int:
     if refdata() is None:
         print("PIKUPIKU_REFDATA not set: the sample's own take only")
 
-    print("\nTakes: every channel with reference data (32 with a Live Link Face take); trace error RMS / max(range, 0.1),")
-    print("a channel left as blocked counting 0; frozen holds: mean over the detailed channels; twins: the detail's hold steps")
-    print("correlated, mean over the pairs both detailed (the reference's own in brackets)")
+    print("\nTakes: every channel with reference data (32 with a Live Link Face take), detailed from the take or from the")
+    print("built-in take (rule 8), or left as blocked; trace error RMS / max(range, 0.1), a channel left as blocked counting")
+    print("0; frozen holds: mean over the detailed channels; twins: the detail's hold steps correlated, mean over the pairs")
+    print("both detailed (the reference's own in brackets, over the pairs detailed from one take)")
     print(TAKES_HEADER)
     for label, files in takes:
-        print(takes_row(label, "3", detail_sample(files, {})))
+        print(takes_row(label, "3 + fallback (default)", detail_sample(files, {})))
+        print(takes_row(label, "3 (fallback none)", detail_sample(files, VERSION_3)))
         print(takes_row(label, "safety off", detail_sample(files, SAFETY_OFF)))
 
     print("\nModes: every channel detailed (coverage detail, max_trace none); mean / worst, hold jerk and realism the median")
