@@ -1,8 +1,10 @@
 """The job, as a library: read -> map -> detail -> unmap -> write.
 
 :func:`detail_file` runs one shot (:mod:`.shot`), :func:`detail_batch` many (:mod:`.batch`);
-:func:`detail_animations` details the channels of animations in memory (:mod:`.channels`),
-deciding which are detailed (:mod:`.coverage`) and which are coupled as twins (:mod:`.twins`).
+:func:`detail_animations` details the channels of animations in memory (:mod:`.channels`):
+one pass (:mod:`.detail_pass`) against the run's references, deciding which are detailed
+(:mod:`.coverage`) and which are coupled as twins (:mod:`.twins`), then the same pass against
+the built-in take for what the first left as blocked (ALGORITHM.md rule 8).
 The format adapters, the map table, the reference readers and the sampler each do one step
 and know nothing of the others.
 """
