@@ -14,7 +14,7 @@ browDown L / R    the left flat       the left from the built-in take, alone; th
                                       from the take (a pair of two sources, not coupled)
 cheekSquint L/R   both move           neither left: twins from the take
 jawOpen           moves 0..0.1        scale in the take (x6.3), filled from the built-in
-jawLeft           flat (still)        the built-in take's jawLeft would need x13: stays
+jawLeft           flat (still)        the built-in take's jawLeft would need x13.9: stays
 eyeBlinkLeft      moves               max_trace 0.001: trace in both passes, stays
 myShape (AU14)    OpenFace, flat      no built-in curve of that name or AU: stays (still)
 tongueOut         (no curve)          no reference data at all: no fallback
