@@ -141,19 +141,97 @@ def workloads(recordings, n_channels: int, options: SamplerOptions):
     return w1, w2
 
 
-def twin_workloads(recordings, n_channels: int, options: SamplerOptions):
-    """W1 and W2 as twins: channel pairs (2i, 2i + 1), B's references another AU of the same
-    recordings (so the same segments and lengths), B's blocking A's within 0.03 for the first
-    two thirds (joint steps) and A's at 0.4x for the rest (independent steps)."""
-    w1, w2 = workloads(recordings, n_channels + n_channels % 2, options)
+def as_twins(jobs: list[ChannelJob]) -> tuple[list[ChannelJob], list[tuple[int, int]]]:
+    """Channel pairs (2i, 2i + 1) made twins, as OpenFace twins are (one AU curve for both sides):
+    B draws on A's references; B's blocking is A's within 0.02 for the first two thirds (joint
+    steps) and A's at 0.4x for the rest (independent steps)."""
+    jobs = list(jobs[: len(jobs) - len(jobs) % 2])
     third = 2 * FRAMES // 3
-    for jobs in (w1, w2):
-        for a in range(0, len(jobs), 2):
-            blocked = jobs[a].blocked
-            twin = np.r_[np.clip(blocked[:third] + 0.03 * np.sin(np.arange(third) * 0.05), 0, 1), 0.4 * blocked[third:]]
-            jobs[a + 1] = replace(jobs[a + 1], name=jobs[a].name + "/B", blocked=twin)
-    pairs = [(a, a + 1) for a in range(0, len(w1), 2)]
-    return w1, w2, pairs
+    for a in range(0, len(jobs), 2):
+        blocked = jobs[a].blocked
+        twin = np.r_[np.clip(blocked[:third] + 0.02 * np.sin(np.arange(third) * 0.05), 0, 1), 0.4 * blocked[third:]]
+        jobs[a + 1] = replace(jobs[a], name=jobs[a].name + "/B", blocked=twin)
+    return jobs, [(a, a + 1) for a in range(0, len(jobs), 2)]
+
+
+def growth_jobs(recordings, n_channels: int, factor: int, options: SamplerOptions) -> list[ChannelJob]:
+    """The W1 blocked curves against ``factor`` times W1's reference frames: the channel's AU in
+    every recording first, then the other AUs (real OpenFace frames, as W2), then, past what
+    exists, copies of them jittered by a quantised +-0.002 (seeded)."""
+    rng = np.random.default_rng(factor)
+    jobs = []
+    for c in range(n_channels):
+        rotation = AUS[c % len(AUS) :] + AUS[: c % len(AUS)]
+        real = [r[a] for a in rotation for r in recordings]
+        target = factor * sum(r[AUS[c % len(AUS)]].size for r in recordings)
+        segments, total, copy = [], 0, 0
+        while total < target:
+            for curve in real:
+                take = min(curve.size, target - total)
+                if take <= 0:
+                    break
+                piece = curve[:take] if copy == 0 else np.clip(curve[:take] + 0.002 * rng.integers(-1, 2, take), 0, 1)
+                segments.append(piece)
+                total += take
+            copy += 1
+        jobs.append(ChannelJob(f"{factor}x/ch{c:02d}", blocked_curve(c), tuple(segments), options))
+    return jobs
+
+
+def kd_tree_peer(job: ChannelJob) -> np.ndarray:
+    """The exact k-d tree peer: paper mode's scan with scipy's cKDTree (p=1) over weight-scaled
+    patches, one query per frame (the start and finish taken from the blocked curve: for timing)."""
+    from scipy.spatial import cKDTree
+
+    from pikupiku_usd.sampler._plan import plan as make_plan
+
+    plan = make_plan(job.blocked, job.references, channel=job.name, **replace(job.options, mode="paper").as_kwargs())
+    n, h = plan.window, plan.half
+    patches = np.concatenate([np.lib.stride_tricks.sliding_window_view(r, n) for r in plan.references])
+    tree = cKDTree(patches * plan.weights)
+    s = plan.blocked.copy()
+    for t in range(h + 1, s.size - h):
+        window = np.concatenate([s[t - h : t], plan.blocked[t : t + h + 1]])
+        _, i = tree.query(window * plan.weights, k=1, p=1)
+        s[t] = patches[i, h]
+    return s
+
+
+def growth(recordings, n_channels: int, repeat: int, factors=(1, 2, 4, 8, 32)) -> list[str]:
+    """Time per frame against references of ``factors`` x W1's size: both modes, twins, the
+    exhaustive search (one channel, up to 8x) and the k-d tree peer (paper mode's scan)."""
+    rows = []
+    for factor in factors:
+        cells = {}
+        for mode in ("lively", "paper"):
+            jobs = growth_jobs(recordings, n_channels, factor, SamplerOptions(mode=mode))
+            frames = sum(j.blocked.size for j in jobs)
+            timed = best_of(repeat, {mode: lambda: [detail(j.blocked, j.references, **j.options.as_kwargs()) for j in jobs]})
+            cells[mode] = timed[mode][1] / frames * 1e6  # CPU time, one thread
+            if factor <= 8:
+                j = jobs[0]
+                c = time.process_time()
+                detail_brute_force(j.blocked, j.references, **j.options.as_kwargs())
+                cells[f"brute {mode}"] = (time.process_time() - c) / j.blocked.size * 1e6
+        twins, pairs = as_twins(growth_jobs(recordings, n_channels, factor, SamplerOptions(mode="lively")))
+        timed = best_of(repeat, {"twins": lambda: detail_many(twins, pairs=pairs, workers=1)})
+        cells["twins"] = timed["twins"][1] / (len(pairs) * FRAMES) * 1e6
+        peer_jobs = growth_jobs(recordings, 1, factor, SamplerOptions(mode="paper"))
+        c = time.process_time()
+        kd_tree_peer(peer_jobs[0])
+        cells["k-d tree peer"] = (time.process_time() - c) / FRAMES * 1e6
+        frames_ref = sum(r.size for r in peer_jobs[0].references)
+        rows.append((factor, frames_ref, cells))
+        print(f"  {factor:>2}x ({frames_ref} reference frames): " + ", ".join(f"{k} {v:.1f} us" for k, v in cells.items()))
+    table = ["| reference size | lively | paper | twins (a pair) | brute force lively / paper | k-d tree peer (paper scan) |",
+             "|---|---|---|---|---|---|"]
+    base = rows[0][2]
+    for factor, frames_ref, cells in rows:
+        rel = lambda key: f"{cells[key]:.1f} us ({cells[key] / base[key]:.1f}x)"  # noqa: E731
+        brute = (f"{cells['brute lively']:.0f} / {cells['brute paper']:.0f} us" if "brute lively" in cells else "-")
+        table.append(f"| {factor}x W1 ({frames_ref:,} frames) | {rel('lively')} | {rel('paper')} | {rel('twins')} "
+                     f"| {brute} | {rel('k-d tree peer')} |")
+    return table
 
 
 # ---------------------------------------------------------------------------
@@ -280,7 +358,8 @@ def main(argv=None) -> int:
     for mode in ("lively", "paper"):
         w1, w2 = workloads(recordings, n_channels, SamplerOptions(mode=mode))
         results[mode] = (run(f"W1, {mode} mode", w1, brute_w1, args.repeat), run(f"W2, {mode} mode", w2, brute_w2, args.repeat))
-    w1, w2, pairs = twin_workloads(recordings, n_channels, SamplerOptions(mode="lively"))
+    w1, w2 = workloads(recordings, n_channels, SamplerOptions(mode="lively"))
+    (w1, pairs), (w2, _) = as_twins(w1), as_twins(w2)
     results["twins"] = (
         run("W1, twins (lively)", w1, max(1, brute_w1 // 2), args.repeat, pairs),
         run("W2, twins (lively)", w2, max(1, brute_w2 // 2), args.repeat, pairs),
@@ -292,6 +371,9 @@ def main(argv=None) -> int:
             f"one thread: W1 {r1['ratio_1']:.1f}x, W2 {r2['ratio_1']:.1f}x; "
             f"CPU time: W1 {r1['ratio_cpu']:.1f}x, W2 {r2['ratio_cpu']:.1f}x; identical: {r1['identical'] and r2['identical']}"
         )
+    if not args.quick:
+        print("\ngrowth: CPU time per frame, one thread, against references of 1x .. 32x W1's size:")
+        print("\n".join(growth(recordings, 4, max(1, args.repeat // 2))))
     return 0 if all(r["identical"] for pair in results.values() for r in pair) else 1
 
 

@@ -58,19 +58,24 @@ modes = st.one_of(
 )
 
 
-def run_both(blocked, references, **kwargs):
-    """(fast, brute, fast warnings, brute warnings); errors must match too."""
+def run_engines(engines, *arguments, **kwargs):
+    """(fast, brute, fast warnings, brute warnings) of two engines; errors must match too."""
     results = []
-    for function in (detail, detail_brute_force):
+    for function in engines:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
             try:
-                out = function(blocked, references, **kwargs)
+                out = function(*arguments, **kwargs)
             except SamplerError as exc:
                 out = exc
         results.append((out, [str(w.message) for w in caught]))
     (fast, fast_warn), (brute, brute_warn) = results
     return fast, brute, fast_warn, brute_warn
+
+
+def run_both(blocked, references, **kwargs):
+    """:func:`run_engines` of ``detail`` and ``detail_brute_force``."""
+    return run_engines((detail, detail_brute_force), blocked, references, **kwargs)
 
 
 def assert_same(fast, brute):

@@ -22,22 +22,12 @@ from pikupiku_usd.sampler import (
     joint_steps,
 )
 
-from test_sampler import curves
+from test_sampler import curves, run_engines
 
 
 def run_both(*arguments, **kwargs):
-    """(fast, brute, fast warnings, brute warnings) of the twin functions; errors must match too."""
-    results = []
-    for function in (detail_twins, detail_twins_brute_force):
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always")
-            try:
-                out = function(*arguments, **kwargs)
-            except SamplerError as exc:
-                out = exc
-        results.append((out, [str(w.message) for w in caught]))
-    (fast, fast_warn), (brute, brute_warn) = results
-    return fast, brute, fast_warn, brute_warn
+    """:func:`test_sampler.run_engines` of the twin functions."""
+    return run_engines((detail_twins, detail_twins_brute_force), *arguments, **kwargs)
 
 
 def assert_same(fast, brute):

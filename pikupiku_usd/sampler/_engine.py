@@ -36,16 +36,16 @@ def compile_kernels() -> None:
 def kernels_cached() -> bool:
     """Whether numba's cache holds the compiled kernels, so a run loads them instead of compiling.
 
-    Read from the cache's index files beside the kernel modules (numba's own layout);
-    a stale entry (another numba version or CPU) still compiles, silently, but a
-    fresh install or a cleared cache is told apart. Imports numba (about 0.3 s).
+    Read from the cache's index files of the kernels a run calls from Python (numba's own
+    layout; the functions they call are compiled into them): a stale entry (another numba
+    version or CPU) still compiles, silently, but a fresh install or a cleared cache is told
+    apart. Imports numba (about 0.3 s).
     """
-    from pikupiku_usd.sampler import _kernel, _search
+    from pikupiku_usd.sampler import _kernel
 
-    for module in (_kernel, _search):
-        for function in vars(module).values():
-            cache = getattr(function, "_cache", None)
-            index = getattr(getattr(cache, "_cache_file", None), "_index_path", None)
-            if index is not None and not os.path.exists(index):
-                return False
+    for function in _kernel.ENTRY_KERNELS:
+        cache = getattr(function, "_cache", None)
+        index = getattr(getattr(cache, "_cache_file", None), "_index_path", None)
+        if index is not None and not os.path.exists(index):
+            return False
     return True

@@ -3,7 +3,8 @@
 Each mode's whole loop over a channel's frames (or a pair of twins' frames) runs in
 one numba function that releases the GIL, so :func:`pikupiku_usd.sampler.detail_many`
 can run channels on several threads; every choice is one call of the exact search of
-:mod:`pikupiku_usd.sampler._search` (described there). :func:`run` and
+:mod:`pikupiku_usd.sampler._search` (described there), a joint twin step one of the tree
+search of :mod:`pikupiku_usd.sampler._tree`. :func:`run` and
 :func:`run_twins` build the kernels' inputs from a plan and run it.
 
 Lively mode with ``k > 1`` draws ``rng.integers(k_eff)`` at every frame, and
@@ -32,6 +33,7 @@ from pikupiku_usd.sampler._search import (
     search,
     search_listed,
 )
+from pikupiku_usd.sampler._tree import Tree, build_tree, search_tree
 
 # Block sizes of the levels of lower bounds in the compiled search. Any
 # positive sizes give the same result; these were tuned on the benchmark.
@@ -87,8 +89,31 @@ def band_interval(values, target, radius):
     return first, lo
 
 
-def _scratch(env: Envelopes) -> np.ndarray:
-    return np.empty((4, max(env.lo_coarse.shape[2], env.span_coarse // env.span_fine, env.span_fine)))
+class Scratch(NamedTuple):
+    """The searches' room: the block search's rows, the tree search's stack of nodes and bounds."""
+
+    blocks: np.ndarray
+    nodes: np.ndarray
+    bounds: np.ndarray
+
+
+def _scratch(env: Envelopes, tree: Tree | None = None) -> Scratch:
+    size = 2 * (tree.depth if tree is not None else 0) + 4
+    return Scratch(
+        np.empty((4, max(env.lo_coarse.shape[2], env.span_coarse // env.span_fine, env.span_fine))),
+        np.empty(size, np.int64),
+        np.empty(size),
+    )
+
+
+#: What a single channel's lively loop is given for the tree it never searches (of the type).
+_NO_TREE = Tree(*(np.zeros(1, np.int64),) * 4, np.zeros((1, 1, 1)), np.zeros((1, 1, 1)), np.zeros(1, np.int64),
+                np.zeros(1, np.bool_), 0, 0)
+
+
+def _pair_tree(ref: np.ndarray, valid: np.ndarray, window: int, weights: np.ndarray) -> Tree:
+    """The tree over both twins' patches; positions weigh by their heaviest weight over the step kinds."""
+    return build_tree(ref, valid, 0, 2, window, np.ascontiguousarray(weights.max(axis=0)))
 
 
 @njit(cache=True, nogil=True)
@@ -176,7 +201,7 @@ def _count_guarded(ref, centres, listed, banded, out, c0, c1, t, since, recent, 
 
 
 @njit(cache=True, nogil=True)
-def _step(ref, valid, blocked, terms, env, centres, guard, band, k, rng, draw, scratch, out, best_d, best_i, t, c0, c1):
+def _step(ref, valid, blocked, terms, env, tree, centres, guard, band, k, rng, draw, scratch, out, best_d, best_i, t, c0, c1):
     # One lively step (ALGORITHM.md "Lively mode", rule 7) of the channels c0 .. c1-1
     # searched together: one channel alone, or a joint step of twins.
     n = terms.weights.shape[1]
@@ -246,8 +271,11 @@ def _step(ref, valid, blocked, terms, env, centres, guard, band, k, rng, draw, s
             seed_q = prev_q
     if banded and listed.size * BAND_SHARE <= n_starts:
         search_listed(ref, out.window, terms, kind, listed, rule, c0, c1, seed_q, k, best_d, best_i)
+    elif c1 - c0 > 1:  # a joint step: the pair's tree
+        search_tree(ref, valid, out.window, terms, kind, tree, env, rule, c0, c1, seed_q, k, best_d, best_i,
+                    scratch.nodes, scratch.bounds)
     else:
-        search(ref, valid, out.window, terms, kind, env, rule, c0, c1, seed_q, k, best_d, best_i, scratch)
+        search(ref, valid, out.window, terms, kind, env, rule, c0, c1, seed_q, k, best_d, best_i, scratch.blocks)
     q = best_i[rng.integers(0, min(k, n_candidates))] if draw else best_i[0]
     f = q + h
     for c in range(c0, c1):
@@ -258,7 +286,7 @@ def _step(ref, valid, blocked, terms, env, centres, guard, band, k, rng, draw, s
 
 
 @njit(cache=True, nogil=True)
-def lively(ref, valid, blocked, terms, env, centres, guard, band, k, rng, draw, scratch, out):
+def lively(ref, valid, blocked, terms, env, tree, centres, guard, band, k, rng, draw, scratch, out):
     """Lively mode's steps (ALGORITHM.md, "Lively mode") over one channel (one row); fills ``out``.
 
     Terms kinds are the rows of :func:`pikupiku_usd.sampler._plan.lively_step_weights`.
@@ -268,24 +296,28 @@ def lively(ref, valid, blocked, terms, env, centres, guard, band, k, rng, draw, 
     best_d = np.empty(k)
     best_i = np.empty(k, np.int64)
     for t in range(blocked.shape[1]):
-        _step(ref, valid, blocked, terms, env, centres, guard, band, k, rng, draw, scratch, out, best_d, best_i, t, 0, 1)
+        _step(ref, valid, blocked, terms, env, tree, centres, guard, band, k, rng, draw, scratch, out, best_d, best_i, t, 0, 1)
 
 
 @njit(cache=True, nogil=True)
-def twins(ref, valid, blocked, joint, terms, env, centres, guard, band, k, rng_a, rng_b, draw, scratch, out):
+def twins(ref, valid, blocked, joint, terms, env, tree, centres, guard, band, k, rng_a, rng_b, draw, scratch, out):
     """Two coupled twins (ALGORITHM.md rule 7; rows 0 = A and 1 = B); fills ``out``.
 
-    At a ``joint`` step both rows are searched together (A's generator draws);
-    otherwise A's step and then B's, each alone with its own generator.
+    At a ``joint`` step both rows are searched together, in the pair's ``tree`` (A's
+    generator draws); otherwise A's step and then B's, each alone with its own generator.
     """
     best_d = np.empty(k)
     best_i = np.empty(k, np.int64)
     for t in range(blocked.shape[1]):
         if joint[t]:
-            _step(ref, valid, blocked, terms, env, centres, guard, band, k, rng_a, draw, scratch, out, best_d, best_i, t, 0, 2)
+            _step(ref, valid, blocked, terms, env, tree, centres, guard, band, k, rng_a, draw, scratch, out, best_d, best_i, t, 0, 2)
         else:
-            _step(ref, valid, blocked, terms, env, centres, guard, band, k, rng_a, draw, scratch, out, best_d, best_i, t, 0, 1)
-            _step(ref, valid, blocked, terms, env, centres, guard, band, k, rng_b, draw, scratch, out, best_d, best_i, t, 1, 2)
+            _step(ref, valid, blocked, terms, env, tree, centres, guard, band, k, rng_a, draw, scratch, out, best_d, best_i, t, 0, 1)
+            _step(ref, valid, blocked, terms, env, tree, centres, guard, band, k, rng_b, draw, scratch, out, best_d, best_i, t, 1, 2)
+
+
+#: The compiled functions a run calls from Python (what numba's cache must hold).
+ENTRY_KERNELS = (paper, lively, twins, build_tree)
 
 
 # ---------------------------------------------------------------------------
@@ -337,7 +369,7 @@ def run(plan: Plan) -> np.ndarray:
         draws = np.array([rng.integers(k) for _ in range(n_choices)], dtype=np.int64)
     rule = Rule(np.full(ref.shape, _NEVER, np.int64), _NO_GUARD, plan.half, np.zeros(1), np.inf)
     terms = kind_terms(np.vstack(plan.paper_weights()))
-    return paper(ref, valid, plan.blocked, terms, env, rule, draws, k, _scratch(env))
+    return paper(ref, valid, plan.blocked, terms, env, rule, draws, k, _scratch(env).blocks)
 
 
 def run_twins(plan: TwinPlan) -> tuple[np.ndarray, np.ndarray]:
@@ -381,7 +413,9 @@ def _run_lively(plans: tuple[Plan, ...], ref: np.ndarray, valid: np.ndarray, env
     rngs = [np.random.default_rng(p.seed if p.k > 1 else 0) for p in plans]
     draw = first.k > 1
     if joint is None:
-        lively(ref, valid, blocked, terms, env, centres, first.guard, band, k, rngs[0], draw, _scratch(env), out)
+        lively(ref, valid, blocked, terms, env, _NO_TREE, centres, first.guard, band, k, rngs[0], draw, _scratch(env), out)
     else:
-        twins(ref, valid, blocked, joint, terms, env, centres, first.guard, band, k, rngs[0], rngs[1], draw, _scratch(env), out)
+        tree = _pair_tree(ref, valid, first.window, terms.weights)
+        twins(ref, valid, blocked, joint, terms, env, tree, centres, first.guard, band, k, rngs[0], rngs[1], draw,
+              _scratch(env, tree), out)
     return tuple(out.s[c].copy() for c in range(rows))

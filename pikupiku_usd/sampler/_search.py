@@ -207,6 +207,12 @@ def _abandons(ref, q, window, weights, order, partial, limit, c0, c1):
     # Early abandoning: add the terms `order` (heaviest first, each of every channel)
     # to `partial` and stop as soon as the sum is past `limit`. Inlined (numba IR), so
     # no call costs.
+    if c1 - c0 == 1:  # one channel: the tightest loop
+        for o in order:
+            partial += weights[o] * abs(ref[c0, q + o] - window[c0, o])
+            if partial > limit:
+                return True
+        return False
     for o in order:
         w = weights[o]
         for c in range(c0, c1):
@@ -275,6 +281,16 @@ def _insert(best_d, best_i, count, k, d, q):
 
 
 @njit(cache=True, nogil=True)
+def enter(best_d, best_i, count, k, d, q):
+    """Offer ``(d, q)`` to the k best; returns ``(count, full, kth_d, kth_i, limit)`` after it."""
+    count = _insert(best_d, best_i, count, k, d, q)
+    if count < k:
+        return count, False, np.inf, 2**62, np.inf
+    kth_d = best_d[k - 1]
+    return count, True, kth_d, best_i[k - 1], kth_d * (1.0 + _MARGIN) + _TINY
+
+
+@njit(cache=True, nogil=True)
 def _shut_out(bound, first, full, kth_d, kth_i, limit):
     # True if no patch with this lower bound (summed in reference order, so <=
     # its distance bit for bit) and an index >= first can enter the k best: too
@@ -293,6 +309,51 @@ def excluded(ref, q, rule, c0, c1):
         if rule.last_copied[c, f] >= rule.since or abs(ref[c, f] - rule.target[c]) > rule.radius:
             return True
     return False
+
+
+@njit(cache=True, nogil=True)
+def seeded_band(ref, valid, window, terms, kind, env, rule, c0, c1, seed_q, k, best_d, best_i):
+    """The search's steps 1 and 2: the seed, then the value band when it is narrow; returns ``(count, done)``.
+
+    Every patch that can still enter has its heaviest term alone <= the limit, so its
+    sample there lies in a narrow band of values around the window's (in every channel
+    searched). When the band of the channel whose samples there are fewest holds at most
+    ``1 / BAND_SHARE`` of the patch starts, only those are visited (the search is then
+    done); otherwise nothing is.
+    """
+    n_terms = terms.count[kind]
+    weights = terms.weights[kind]
+    order = terms.order[kind, :n_terms]
+    n_starts = valid.size
+    count = 0
+    if seed_q >= 0:
+        count = _insert(best_d, best_i, count, k, _distance(ref, seed_q, window, weights, c0, c1), seed_q)
+    # No non-zero weight (a left part whose falloff underflows, sigma < ~0.026, with
+    # alpha = 1 or in the finish): every distance is 0, no band to search.
+    if count < k or order.size == 0:
+        return count, False
+    lead = order[0]
+    limit = best_d[k - 1] * (1.0 + _MARGIN) + _TINY
+    first, last, sorted_pos = 0, n_starts + 1, env.sorted_pos[c0]
+    for c in range(c0, c1):
+        x = window[c, lead]
+        radius = limit / weights[lead] * (1.0 + _BAND_MARGIN) + _BAND_MARGIN * abs(x) + _TINY
+        lo = np.searchsorted(env.sorted_val[c], x - radius, side="left")
+        hi = np.searchsorted(env.sorted_val[c], x + radius, side="right")
+        if hi - lo < last - first:
+            first, last, sorted_pos = lo, hi, env.sorted_pos[c]
+    if (last - first) * BAND_SHARE > n_starts:
+        return count, False
+    for idx in range(first, last):
+        q = sorted_pos[idx] - lead
+        if q < 0 or q >= n_starts or not valid[q] or q == seed_q:
+            continue
+        # Left out by lively mode's rules: tested after the cheaper bound (few get here).
+        if _abandons(ref, q, window, weights, order, 0.0, limit, c0, c1) or excluded(ref, q, rule, c0, c1):
+            continue
+        count = _insert(best_d, best_i, count, k, _distance(ref, q, window, weights, c0, c1), q)
+        limit = best_d[k - 1] * (1.0 + _MARGIN) + _TINY
+    return count, True
 
 
 @njit(cache=True, nogil=True)
@@ -316,43 +377,13 @@ def search(ref, valid, window, terms, kind, env, rule, c0, c1, seed_q, k, best_d
     head = terms.head[kind, : min(n_terms, HEAD)]
     tail = terms.order[kind, min(n_terms, HEAD) : n_terms]
     lo_c, hi_c, lo_f, hi_f = env.lo_coarse, env.hi_coarse, env.lo_fine, env.hi_fine
-    sorted_pos = env.sorted_pos[c0]
     span_c = env.span_coarse
     span_f = env.span_fine
     per_coarse = span_c // span_f
     n_starts = valid.size
-    count = 0
-    if seed_q >= 0:
-        count = _insert(best_d, best_i, count, k, _distance(ref, seed_q, window, weights, c0, c1), seed_q)
-    # No non-zero weight (a left part whose falloff underflows, sigma < ~0.026,
-    # with alpha = 1 or in the finish): every distance is 0, no band to search;
-    # the block search below then takes the lowest patches.
-    if count == k and order.size > 0:
-        # Every patch that can still enter has its heaviest term alone <= limit,
-        # so the sample there lies in a narrow band of values around the window's:
-        # when few reference samples do, visit just those (sorted by value).
-        lead = order[0]
-        limit = best_d[k - 1] * (1.0 + _MARGIN) + _TINY
-        # The band of the channel whose samples there are fewest (each one's term alone <= limit).
-        first, last = 0, n_starts + 1
-        for c in range(c0, c1):
-            x = window[c, lead]
-            radius = limit / weights[lead] * (1.0 + _BAND_MARGIN) + _BAND_MARGIN * abs(x) + _TINY
-            lo = np.searchsorted(env.sorted_val[c], x - radius, side="left")
-            hi = np.searchsorted(env.sorted_val[c], x + radius, side="right")
-            if hi - lo < last - first:
-                first, last, sorted_pos = lo, hi, env.sorted_pos[c]
-        if (last - first) * BAND_SHARE <= n_starts:
-            for idx in range(first, last):
-                q = sorted_pos[idx] - lead
-                if q < 0 or q >= n_starts or not valid[q] or q == seed_q:
-                    continue
-                # Left out by lively mode's rules: tested after the cheaper bound (few get here).
-                if _abandons(ref, q, window, weights, order, 0.0, limit, c0, c1) or excluded(ref, q, rule, c0, c1):
-                    continue
-                count = _insert(best_d, best_i, count, k, _distance(ref, q, window, weights, c0, c1), q)
-                limit = best_d[k - 1] * (1.0 + _MARGIN) + _TINY
-            return count
+    count, done = seeded_band(ref, valid, window, terms, kind, env, rule, c0, c1, seed_q, k, best_d, best_i)
+    if done:
+        return count
     n_coarse = lo_c.shape[2]
     n_fine = lo_f.shape[2]
     coarse_bound = scratch[0]
@@ -422,12 +453,7 @@ def search(ref, valid, window, terms, kind, env, rule, c0, c1, seed_q, k, best_d
                     continue
                 if excluded(ref, q, rule, c0, c1):
                     continue
-                count = _insert(best_d, best_i, count, k, _distance(ref, q, window, weights, c0, c1), q)
-                full = count == k
-                if full:
-                    kth_d = best_d[k - 1]
-                    kth_i = best_i[k - 1]
-                    limit = kth_d * (1.0 + _MARGIN) + _TINY
+                count, full, kth_d, kth_i, limit = enter(best_d, best_i, count, k, _distance(ref, q, window, weights, c0, c1), q)
     return count
 
 
