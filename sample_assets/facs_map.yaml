@@ -20,13 +20,14 @@ version: 1
 defaults:                  # sampler options for every channel
   window: 15
   # alpha 0.7 rather than the sampler's 0.9, as `benchmarks/bench_quality.py --sweep` measures it
-  # (lively mode, this take as reference, over the sample's 32 detailed channels): at 0.9 the
-  # synthesized past outweighs the blocking and releases lag (RMS distance to the blocking 0.133 of
-  # its range, 0.050 at 0.7), though its held steps are the most like the take's (realism KS 0.24,
-  # 0.29 at 0.7); at 0.8 the holds move less than the take does at the same levels (hold jerk 0.67 of
-  # the take's, 0.88 at 0.7) and trace less closely (0.062); at 0.6 they move more than the take
-  # (1.17). Frozen hold frames stay at 6-8% from 0.6 to 0.9 (the take: 6%). Window 13 traces a little
-  # closer (0.043) but its steps are less like the take's (0.33); 17 traces less closely (0.054).
+  # (lively mode with version 3's level match and coupled twins, this take as reference, over the
+  # sample's 32 detailed channels): at 0.9 the synthesized past outweighs the blocking and releases
+  # lag (RMS distance to the blocking 0.155 of its range, 0.057 at 0.7), though its held steps are
+  # the most like the take's (realism KS 0.20, 0.27 at 0.7); at 0.8 the holds move less than the
+  # take does at the same levels (hold jerk 0.70 of the take's, 0.99 at 0.7) and trace less closely
+  # (0.071); at 0.6 they move more than the take (1.32). Frozen hold frames stay at 3-9% from 0.6 to
+  # 0.9 (the take: 6%). Window 13 traces a little closer (0.047) with steps as like the take's
+  # (0.26); 17 traces less closely (0.063).
   alpha: 0.7
 references:                # reference files, relative to this YAML
   - reference/llf_alexdjulin_alex_rom_3.csv
