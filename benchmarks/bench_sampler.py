@@ -141,15 +141,15 @@ def workloads(recordings, n_channels: int, options: SamplerOptions):
     return w1, w2
 
 
-def as_twins(jobs: list[ChannelJob]) -> tuple[list[ChannelJob], list[tuple[int, int]]]:
+def as_twins(jobs: list[ChannelJob], offset: float = 0.0) -> tuple[list[ChannelJob], list[tuple[int, int]]]:
     """Channel pairs (2i, 2i + 1) made twins, as OpenFace twins are (one AU curve for both sides):
-    B draws on A's references; B's blocking is A's within 0.02 for the first two thirds (joint
-    steps) and A's at 0.4x for the rest (independent steps)."""
+    B draws on A's references; B's blocking is A's (mirrored keys) give or take ``offset`` for the
+    first two thirds (joint steps) and A's at 0.4x for the rest (independent steps)."""
     jobs = list(jobs[: len(jobs) - len(jobs) % 2])
     third = 2 * FRAMES // 3
     for a in range(0, len(jobs), 2):
         blocked = jobs[a].blocked
-        twin = np.r_[np.clip(blocked[:third] + 0.02 * np.sin(np.arange(third) * 0.05), 0, 1), 0.4 * blocked[third:]]
+        twin = np.r_[np.clip(blocked[:third] + offset * np.sin(np.arange(third) * 0.05), 0, 1), 0.4 * blocked[third:]]
         jobs[a + 1] = replace(jobs[a], name=jobs[a].name + "/B", blocked=twin)
     return jobs, [(a, a + 1) for a in range(0, len(jobs), 2)]
 
@@ -213,7 +213,7 @@ def growth(recordings, n_channels: int, repeat: int, factors=(1, 2, 4, 8, 32)) -
                 c = time.process_time()
                 detail_brute_force(j.blocked, j.references, **j.options.as_kwargs())
                 cells[f"brute {mode}"] = (time.process_time() - c) / j.blocked.size * 1e6
-        twins, pairs = as_twins(growth_jobs(recordings, n_channels, factor, SamplerOptions(mode="lively")))
+        twins, pairs = as_twins(growth_jobs(recordings, n_channels, factor, SamplerOptions(mode="lively")), 0.02)
         timed = best_of(repeat, {"twins": lambda: detail_many(twins, pairs=pairs, workers=1)})
         cells["twins"] = timed["twins"][1] / (len(pairs) * FRAMES) * 1e6
         peer_jobs = growth_jobs(recordings, 1, factor, SamplerOptions(mode="paper"))
@@ -358,16 +358,18 @@ def main(argv=None) -> int:
     for mode in ("lively", "paper"):
         w1, w2 = workloads(recordings, n_channels, SamplerOptions(mode=mode))
         results[mode] = (run(f"W1, {mode} mode", w1, brute_w1, args.repeat), run(f"W2, {mode} mode", w2, brute_w2, args.repeat))
-    w1, w2 = workloads(recordings, n_channels, SamplerOptions(mode="lively"))
-    (w1, pairs), (w2, _) = as_twins(w1), as_twins(w2)
-    results["twins"] = (
-        run("W1, twins (lively)", w1, max(1, brute_w1 // 2), args.repeat, pairs),
-        run("W2, twins (lively)", w2, max(1, brute_w2 // 2), args.repeat, pairs),
-    )
+    for offset, label in ((0.0, "twins"), (0.02, "twins 0.02")):
+        w1, w2 = workloads(recordings, n_channels, SamplerOptions(mode="lively"))
+        (w1, pairs), (w2, _) = as_twins(w1, offset), as_twins(w2, offset)
+        what = "blocked alike" if offset == 0 else f"blocked within {offset:g}"
+        results[label] = (
+            run(f"W1, twins {what} (lively)", w1, max(1, brute_w1 // 4), args.repeat, pairs),
+            run(f"W2, twins {what} (lively)", w2, max(1, brute_w2 // 3), args.repeat, pairs),
+        )
     print("\nspeed-up of the default path (target >= 50x):")
     for mode, (r1, r2) in results.items():
         print(
-            f"  {mode:6s}: W1 {r1['ratio']:.1f}x, W2 {r2['ratio']:.1f}x; "
+            f"  {mode:10s}: W1 {r1['ratio']:.1f}x, W2 {r2['ratio']:.1f}x; "
             f"one thread: W1 {r1['ratio_1']:.1f}x, W2 {r2['ratio_1']:.1f}x; "
             f"CPU time: W1 {r1['ratio_cpu']:.1f}x, W2 {r2['ratio_cpu']:.1f}x; identical: {r1['identical'] and r2['identical']}"
         )

@@ -189,7 +189,7 @@ def announce_compile(quiet: bool) -> None:
 
     if not kernels_cached():
         print(
-            f"{PROG}: compiling the sampler (the first run after installing takes 10-20 s more; "
+            f"{PROG}: compiling the sampler (the first run after installing takes up to a minute more; "
             "later runs load it from numba's cache)",
             file=sys.stderr,
         )
