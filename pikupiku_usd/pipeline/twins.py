@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
-from typing import Callable, Sequence
+from typing import Sequence
 
 from ..mapping import normalize_name
 from ..options import ChannelPolicy, SamplerOptions
@@ -98,7 +98,3 @@ def pair_twins(candidates: Sequence[Candidate]) -> list[Pair]:
         pairs.append(Pair(a, b, _why_alone(candidates[a], candidates[b])))
     return sorted(pairs, key=lambda p: p.a)
 
-
-def names(pairs: Sequence[Pair], candidates: Sequence[Candidate], describe: Callable[[Candidate], str] = lambda c: c.channel) -> list[str]:
-    """``"A / B"`` for each pair, for messages."""
-    return [f"{describe(candidates[p.a])} / {describe(candidates[p.b])}" for p in pairs]
