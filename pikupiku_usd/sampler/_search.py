@@ -364,8 +364,8 @@ def search(ref, valid, window, terms, kind, env, rule, c0, c1, seed_q, k, best_d
     candidate when ``valid[q]`` and not :func:`excluded`; its distance weighs by the
     terms of step kind ``kind``, each channel summed on its own and then added.
     ``seed_q`` (or -1; a candidate) is tried first to give a tight bound at once.
-    Then, in index order (see the module docstring): the value band of channel
-    ``c0`` if it is narrow; else coarse blocks (bounds of all computed at once), fine
+    Then, in index order (see the module docstring): the value band of the channel
+    whose samples there are fewest, if it is narrow (:func:`seeded_band`); else coarse blocks (bounds of all computed at once), fine
     blocks inside each surviving coarse block, the head terms (heaviest weights) of
     each patch of a surviving fine block, the remaining terms with early abandoning,
     and the exact distance of what is left. Returns how many were found.
