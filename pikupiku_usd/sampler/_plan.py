@@ -98,15 +98,35 @@ def gaussian_falloff(window: int, sigma: float) -> np.ndarray:
     return g
 
 
-def _match_levels(references: tuple[np.ndarray, ...], curve: np.ndarray, place: str) -> tuple[tuple[np.ndarray, ...], float]:
-    match = level_match(curve, references)
+def _as_references(references, place: str) -> tuple[np.ndarray, np.ndarray]:
+    """``(pool, ends)``: the references end to end (a new float64 array) and where each ends.
+
+    One check of the pooled values, not one a curve: a library of takes may have
+    hundreds. On any problem the curves are checked one by one, for the message.
+    """
+    try:
+        arrays = [np.asarray(r, dtype=np.float64) for r in references]
+        fine = all(a.ndim == 1 for a in arrays)
+    except (TypeError, ValueError, OverflowError):
+        fine = False
+    if fine:
+        pool = np.concatenate(arrays)
+        fine = bool(np.isfinite(pool).all())
+    if not fine:  # raises, naming the first bad curve and index
+        arrays = [_as_curve(r, f"references[{i}]", place) for i, r in enumerate(references)]
+        pool = np.concatenate(arrays)
+    return pool, np.cumsum([a.size for a in arrays])
+
+
+def _match_levels(pool: np.ndarray, curve: np.ndarray, place: str) -> tuple[np.ndarray, float]:
+    match = level_match(curve, (pool,))
     if not math.isfinite(match.scale):
         raise SamplerError(
             f"{place}: the level match would scale the references by an infinite factor (their 1st to 99th "
             f"percentiles, {match.reference_low:g} to {match.reference_high:g}, are too close against the blocked "
             f"range {curve.min():g} to {curve.max():g}); expected references that move: add some, or use range='reference'"
         )
-    return tuple(match.apply(r) for r in references), match.scale
+    return match.apply(pool), match.scale
 
 
 def _check_options(place, window, alpha, sigma, k, mode, guard, range, band, seed) -> None:
@@ -159,7 +179,8 @@ def plan(blocked, references, *, window, alpha, sigma, k, mode, guard, range, ba
         )
     if len(references) == 0:
         raise SamplerError(f"{place}: references is empty; expected at least one reference curve")
-    refs = tuple(_as_curve(r, f"references[{i}]", place) for i, r in enumerate(references))
+    pool, ends = _as_references(references, place)
+    sizes = np.diff(ends, prepend=0)
 
     length = curve.size
     notes: list[str] = []
@@ -173,8 +194,8 @@ def plan(blocked, references, *, window, alpha, sigma, k, mode, guard, range, ba
             return Plan(channel, mode, curve, (), window, empty, empty, k, seed, 0, band, 1.0, tuple(notes), True)
         notes.append(f"{place}: the curve has {length} frames, fewer than window={window}; using window={fitted} for it")
         window = fitted
-    if not any(r.size >= window for r in refs):
-        lengths = ", ".join(str(r.size) for r in refs)
+    if not (sizes >= window).any():
+        lengths = ", ".join(str(size) for size in sizes)
         raise SamplerError(
             f"{place}: no reference is long enough to give a patch of window={window} frames "
             f"(reference lengths: {lengths}); expected at least one reference with >= {window} frames: "
@@ -182,11 +203,12 @@ def plan(blocked, references, *, window, alpha, sigma, k, mode, guard, range, ba
         )
     scale = 1.0
     if matched:  # over every reference, the short ones too
-        refs, scale = _match_levels(refs, curve, place)
-    usable = tuple(r for r in refs if r.size >= window)
+        pool, scale = _match_levels(pool, curve, place)
+    usable = tuple(r for r in np.split(pool, ends[:-1]) if r.size >= window)
+    values = pool if len(usable) == sizes.size else np.concatenate(usable)
 
-    lowest = min(float(curve.min()), *(float(r.min()) for r in usable))
-    highest = max(float(curve.max()), *(float(r.max()) for r in usable))
+    lowest = min(float(curve.min()), float(values.min()))
+    highest = max(float(curve.max()), float(values.max()))
     # A distance is at most window * (highest - lowest); past the float range it
     # would be inf (or nan) and no patch nearer than another.
     if not math.isfinite(2.0 * window * (highest - lowest)):
