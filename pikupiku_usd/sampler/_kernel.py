@@ -27,9 +27,12 @@ from pikupiku_usd.sampler._search import (
     BAND_SHARE,
     Envelopes,
     Rule,
+    _SUM_SLACK,
     block_envelopes,
+    coarser_envelopes,
     excluded,
     kind_terms,
+    part_sums,
     search,
     search_listed,
 )
@@ -336,16 +339,78 @@ def _stacked(plans: tuple[Plan, ...]) -> tuple[np.ndarray, np.ndarray]:
     return ref, valid
 
 
-def _envelopes(ref: np.ndarray, n_starts: int, window: int) -> Envelopes:
+def by_value(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(order, values[order])``: the positions of ``values`` (1-D, finite) in ascending order of value, equal values by position.
+
+    NumPy's argsort slows down on many equal values (rest in a recording: 4.9 ms for
+    61,000 samples, 70 % of them one value, against 0.24 ms for a plain sort), so keys
+    are sorted instead: each value's bits made an order-keeping unsigned integer, its
+    lowest bits replaced by the position. Values that differ only in those bits (a
+    relative 1e-10 or less) come out by position, not value, next to each other; a
+    stable insertion sort puts them right at about one comparison a value.
+    """
+    n = values.size
+    shift = np.uint64(max(1, (n - 1).bit_length()))
+    if shift > 40:
+        order = np.argsort(values, kind="stable")
+        return order, values[order]
+    bits = (values + 0.0).view(np.uint64)  # + 0.0: -0.0 is 0.0
+    keys = bits ^ np.where(bits >> np.uint64(63), np.uint64(0xFFFFFFFFFFFFFFFF), np.uint64(1 << 63))
+    keys >>= shift
+    keys <<= shift
+    keys |= np.arange(n, dtype=np.uint64)
+    keys.sort()
+    order = (keys & np.uint64((1 << int(shift)) - 1)).astype(np.int64)
+    ordered = values[order]
+    if not _settle(ordered, order, 8 * n):
+        order = np.argsort(values, kind="stable")  # many near-equal values far apart: no shortcut
+        ordered = values[order]
+    return order, ordered
+
+
+@njit(cache=True, nogil=True)
+def _settle(ordered, order, budget):
+    # Insertion sort of `ordered` (and `order` with it), stable: the values that
+    # by_value's keys left out of order are few and near their place, so this costs
+    # about one comparison a value. False (the arrays left half sorted) past `budget` moves.
+    for i in range(1, ordered.size):
+        v, p = ordered[i], order[i]
+        m = i
+        while m > 0 and ordered[m - 1] > v:
+            ordered[m] = ordered[m - 1]
+            order[m] = order[m - 1]
+            m -= 1
+            budget -= 1
+        if budget < 0:
+            return False
+        ordered[m], order[m] = v, p
+    return True
+
+
+def _envelopes(ref: np.ndarray, valid: np.ndarray, window: int, weights: np.ndarray, sums_kind: int) -> Envelopes:
+    """What the search knows of ``ref``; the part sums are of the weights of step kind ``sums_kind``."""
     span_coarse, span_fine = SPANS
-    by_value = np.argsort(ref, axis=1).astype(np.int64)  # the order of equal values does not matter
+    n_starts = valid.size
+    samples = [by_value(row) for row in ref]
+    left, right = part_sums(ref, n_starts, weights, (window - 1) // 2)
+    patches = np.flatnonzero(valid)
+    sums = []
+    for c in range(ref.shape[0]):
+        at, ordered = by_value(left[c, patches])
+        sums.append((ordered, right[c, patches[at]], patches[at]))
+    fine = block_envelopes(ref, n_starts, window, span_fine)
     return Envelopes(
-        *block_envelopes(ref, n_starts, window, span_coarse),
-        *block_envelopes(ref, n_starts, window, span_fine),
+        *coarser_envelopes(*fine, span_coarse // span_fine),
+        *fine,
         span_coarse,
         span_fine,
-        np.ascontiguousarray(np.take_along_axis(ref, by_value, axis=1)),
-        by_value,
+        np.vstack([ordered for _, ordered in samples]),
+        np.vstack([order for order, _ in samples]),
+        sums_kind,
+        left,
+        right,
+        *(np.vstack([row[i] for row in sums]) for i in range(3)),
+        _SUM_SLACK * weights.sum() * np.abs(ref).max(axis=1),
     )
 
 
@@ -357,7 +422,8 @@ def run(plan: Plan) -> np.ndarray:
     ref, valid = _stacked((plan,))
     # The k nearest of fewer than k patches are all of them: size the buffers by that.
     k = min(plan.k, int(valid.sum()))
-    env = _envelopes(ref, valid.size, n)
+    # The part sums are of the inner steps: lively's kind 0, the paper's scan (kind 1).
+    env = _envelopes(ref, valid, n, plan.weights, 0 if plan.mode == "lively" else 1)
     if plan.mode == "lively":
         return _run_lively((plan,), ref, valid, env, k)[0]
     n_choices = plan.blocked.size - n + 2  # start, T - N scan frames, finish
@@ -378,7 +444,7 @@ def run_twins(plan: TwinPlan) -> tuple[np.ndarray, np.ndarray]:
         return plan.a.blocked.copy(), plan.b.blocked.copy()
     ref, valid = _stacked((plan.a, plan.b))
     k = min(plan.a.k, int(valid.sum()))
-    env = _envelopes(ref, valid.size, plan.a.window)
+    env = _envelopes(ref, valid, plan.a.window, plan.a.weights, 0)
     joint = joint_steps(plan.a.blocked, plan.b.blocked, plan.a.window, plan.tolerance)
     a, b = _run_lively((plan.a, plan.b), ref, valid, env, k, joint)
     return a, b

@@ -107,6 +107,13 @@ class Envelopes(NamedTuple):
     span_fine: int
     sorted_val: np.ndarray  # (C, L) every sample of ref[c] by value (the value band)
     sorted_pos: np.ndarray  # ... and its position in ref[c]
+    sums_kind: int  # the step kind the part sums are of (-1: none)
+    sum_left: np.ndarray  # (C, starts) sum_j w_j ref[c, q + j] over the left part (j < h), of each patch q
+    sum_right: np.ndarray  # ... over the right part (j >= h)
+    sorted_left: np.ndarray  # (C, patches) sum_left of the valid patches, ascending in each row
+    sorted_right: np.ndarray  # ... their sum_right
+    sorted_patch: np.ndarray  # ... and q
+    sum_slack: np.ndarray  # (C,) _SUM_SLACK * sum_j w_j * max|ref[c]|: the sums' rounding, and more
 
 
 class Rule(NamedTuple):
@@ -142,6 +149,9 @@ _MARGIN = 1e-10
 _TINY = 1e-300
 #: Relative and absolute slack on the value band of the heaviest term.
 _BAND_MARGIN = 1e-9
+#: Relative slack on the part sums' bound, of sum_j w_j * (max|ref| + max|window|): their
+#: rounding is at most a few times (N + 4) * 2**-53 of that (see the module docstring).
+_SUM_SLACK = 1e-12
 #: Visit a value band when it holds at most 1 / BAND_SHARE of the patches.
 BAND_SHARE = 8
 #: Terms (heaviest weights) summed for whole fine blocks of patches at once.
@@ -149,23 +159,26 @@ HEAD = 4
 
 
 @njit(cache=True, nogil=True)
-def sliding_min_max(values, span):
-    """``lo[i] = min(values[i:i+span])`` and ``hi[i] = max(...)`` (windows cut at the end)."""
+def _runs(values, span, suf_lo, suf_hi, pre_lo, pre_hi):
+    # Within aligned runs of `span` samples: the running min/max from each run's start
+    # on (pre) and from its end back (suf). Scalar carries: no loop reads what it wrote.
     n = values.size
-    lo = values.copy()
-    hi = values.copy()
-    covered = 1
-    while covered < span:
-        step = min(covered, span - covered)
-        # Ascending i reads lo[i + step] before it is updated: a window of
-        # `covered` at i joined with one at i + step covers covered + step.
-        for i in range(n - step):
-            if lo[i + step] < lo[i]:
-                lo[i] = lo[i + step]
-            if hi[i + step] > hi[i]:
-                hi[i] = hi[i + step]
-        covered += step
-    return lo, hi
+    for a in range(0, n, span):
+        z = min(a + span, n)
+        small = large = values[a]
+        for i in range(a, z):
+            v = values[i]
+            small = v if v < small else small
+            large = v if v > large else large
+            pre_lo[i] = small
+            pre_hi[i] = large
+        small = large = values[z - 1]
+        for i in range(z - 1, a - 1, -1):
+            v = values[i]
+            small = v if v < small else small
+            large = v if v > large else large
+            suf_lo[i] = small
+            suf_hi[i] = large
 
 
 @njit(cache=True, nogil=True)
@@ -176,17 +189,74 @@ def block_envelopes(values, n_starts, window, span):
     end), so sample j of every patch of channel c starting in block m lies in
     ``[lo[c, j, m], hi[c, j, m]]``, and a row ``lo[c, j]`` is contiguous over blocks
     (the bound loop vectorises).
+
+    Van Herk / Gil-Werman: the span samples from ``i`` are the rest of ``i``'s aligned
+    run of ``span`` (a running min/max from the run's end back) and the start of the
+    next run up to ``i + span - 1`` (one from its start on), so the cost is a few
+    comparisons a sample whatever the span; exact, a min or max of the same samples.
     """
     n_blocks = (n_starts + span - 1) // span
+    length = values.shape[1]
     lo = np.empty((values.shape[0], window, n_blocks))
     hi = np.empty((values.shape[0], window, n_blocks))
+    suf_lo, suf_hi, pre_lo, pre_hi = np.empty(length), np.empty(length), np.empty(length), np.empty(length)
     for c in range(values.shape[0]):
-        slide_lo, slide_hi = sliding_min_max(values[c], span)
+        _runs(values[c], span, suf_lo, suf_hi, pre_lo, pre_hi)
         for j in range(window):
+            run_end = j - j % span + span  # of j's run, from m * span
             for m in range(n_blocks):
-                lo[c, j, m] = slide_lo[m * span + j]
-                hi[c, j, m] = slide_hi[m * span + j]
+                i = m * span + j
+                e = min(i + span - 1, length - 1)
+                if e < m * span + run_end:  # the rest of i's run (cut at the end)
+                    lo[c, j, m], hi[c, j, m] = suf_lo[i], suf_hi[i]
+                else:
+                    lo[c, j, m] = min(suf_lo[i], pre_lo[e])
+                    hi[c, j, m] = max(suf_hi[i], pre_hi[e])
     return lo, hi
+
+
+@njit(cache=True, nogil=True)
+def part_sums(ref, n_starts, weights, half):
+    """``(left, right)``: per channel and patch start q, ``sum_j w_j ref[c, q + j]`` over j < half and j >= half.
+
+    Summed in ascending j; the search allows for their rounding with ``_SUM_SLACK``.
+    """
+    left = np.empty((ref.shape[0], n_starts))
+    right = np.empty((ref.shape[0], n_starts))
+    for c in range(ref.shape[0]):
+        for q in range(n_starts):
+            a = 0.0
+            for j in range(half):
+                a += weights[j] * ref[c, q + j]
+            b = 0.0
+            for j in range(half, weights.size):
+                b += weights[j] * ref[c, q + j]
+            left[c, q] = a
+            right[c, q] = b
+    return left, right
+
+
+@njit(cache=True, nogil=True)
+def coarser_envelopes(lo, hi, per):
+    """Envelopes of blocks of ``per`` consecutive blocks of ``lo``/``hi`` (:func:`block_envelopes`'s layout).
+
+    Sample j of every patch starting in a coarse block lies in the envelopes of its
+    fine blocks, so in their min / max: a bound as safe as the coarse block's own
+    (equal but at the reference's end, where it can only be tighter).
+    """
+    n_fine = lo.shape[2]
+    n_coarse = (n_fine + per - 1) // per
+    c_lo = np.empty((lo.shape[0], lo.shape[1], n_coarse))
+    c_hi = np.empty((lo.shape[0], lo.shape[1], n_coarse))
+    for c in range(lo.shape[0]):
+        for j in range(lo.shape[1]):
+            for m in range(n_coarse):
+                small, large = np.inf, -np.inf
+                for f in range(m * per, min(m * per + per, n_fine)):
+                    small = min(small, lo[c, j, f])
+                    large = max(large, hi[c, j, f])
+                c_lo[c, j, m], c_hi[c, j, m] = small, large
+    return c_lo, c_hi
 
 
 @njit(cache=True, nogil=True)
@@ -312,6 +382,67 @@ def excluded(ref, q, rule, c0, c1):
 
 
 @njit(cache=True, nogil=True)
+def _sum_band(ref, window, weights, order, env, rule, c0, c1, seed_q, k, best_d, best_i, count, limit):
+    # The part sums' band (step 2, first): by the triangle inequality a patch's distance
+    # is at least |sum_left - x_left| + |sum_right - x_right| (each channel searched, its
+    # window's sums x), so within the limit, give or take the slack, its left sum lies
+    # within limit + slack of the window's in every channel. When that band of the
+    # channel where it is narrowest holds at most 1 / BAND_SHARE of the patches, the
+    # patches in it are visited (their sums first, read in order, then early abandoning)
+    # and the search is done; else nothing is, and (count, False) is returned.
+    n_channels = c1 - c0
+    x_left = np.empty(n_channels)
+    x_right = np.empty(n_channels)
+    slack = _TINY
+    for c in range(c0, c1):
+        a = 0.0
+        b = 0.0
+        top = 0.0
+        half = (window.shape[1] - 1) // 2
+        for j in range(window.shape[1]):
+            if j < half:
+                a += weights[j] * window[c, j]
+            else:
+                b += weights[j] * window[c, j]
+            top = max(top, abs(window[c, j]))
+        x_left[c - c0], x_right[c - c0] = a, b
+        total = 0.0
+        for j in range(window.shape[1]):
+            total += weights[j]
+        slack += env.sum_slack[c] + _SUM_SLACK * total * top
+    n_patches = env.sorted_left.shape[1]
+    radius = limit + slack
+    first, last, by = 0, n_patches + 1, c0
+    for c in range(c0, c1):
+        x = x_left[c - c0]
+        lo = np.searchsorted(env.sorted_left[c], x - radius, side="left")
+        hi = np.searchsorted(env.sorted_left[c], x + radius, side="right")
+        if hi - lo < last - first:
+            first, last, by = lo, hi, c
+    if (last - first) * BAND_SHARE > n_patches:
+        return count, False
+    keys_left = env.sorted_left[by]
+    keys_right = env.sorted_right[by]
+    patches = env.sorted_patch[by]
+    xl, xr = x_left[by - c0], x_right[by - c0]
+    for idx in range(first, last):
+        bound = abs(keys_left[idx] - xl) + abs(keys_right[idx] - xr)
+        if bound > limit + slack:
+            continue
+        q = patches[idx]
+        for c in range(c0, c1):
+            if c != by:
+                bound += abs(env.sum_left[c, q] - x_left[c - c0]) + abs(env.sum_right[c, q] - x_right[c - c0])
+        if bound > limit + slack or q == seed_q:
+            continue
+        if _abandons(ref, q, window, weights, order, 0.0, limit, c0, c1) or excluded(ref, q, rule, c0, c1):
+            continue
+        count = _insert(best_d, best_i, count, k, _distance(ref, q, window, weights, c0, c1), q)
+        limit = best_d[k - 1] * (1.0 + _MARGIN) + _TINY
+    return count, True
+
+
+@njit(cache=True, nogil=True)
 def seeded_band(ref, valid, window, terms, kind, env, rule, c0, c1, seed_q, k, best_d, best_i):
     """The search's steps 1 and 2: the seed, then the value band when it is narrow; returns ``(count, done)``.
 
@@ -332,8 +463,13 @@ def seeded_band(ref, valid, window, terms, kind, env, rule, c0, c1, seed_q, k, b
     # alpha = 1 or in the finish): every distance is 0, no band to search.
     if count < k or order.size == 0:
         return count, False
-    lead = order[0]
     limit = best_d[k - 1] * (1.0 + _MARGIN) + _TINY
+    if kind == env.sums_kind:
+        count, done = _sum_band(ref, window, weights, order, env, rule, c0, c1, seed_q, k, best_d, best_i, count, limit)
+        if done:
+            return count, True
+        limit = best_d[k - 1] * (1.0 + _MARGIN) + _TINY
+    lead = order[0]
     first, last, sorted_pos = 0, n_starts + 1, env.sorted_pos[c0]
     for c in range(c0, c1):
         x = window[c, lead]
