@@ -79,10 +79,28 @@ def test_part_sums_are_the_weighted_sums_of_each_part():
     rng = np.random.default_rng(5)
     ref = rng.random((2, 40))
     weights = rng.random(7)
-    left, right = part_sums(ref, 34, weights, 3)
+    sums = part_sums(ref, 34, weights, 3)
     patches = np.lib.stride_tricks.sliding_window_view(ref, 7, axis=1)
-    np.testing.assert_allclose(left, (patches[:, :, :3] * weights[:3]).sum(axis=2), rtol=1e-15)
-    np.testing.assert_allclose(right, (patches[:, :, 3:] * weights[3:]).sum(axis=2), rtol=1e-15)
+    assert sums.shape == (2, 2, 34)
+    np.testing.assert_allclose(sums[:, 0], (patches[:, :, :3] * weights[:3]).sum(axis=2), rtol=1e-15)
+    np.testing.assert_allclose(sums[:, 1], (patches[:, :, 3:] * weights[3:]).sum(axis=2), rtol=1e-15)
+
+
+def test_part_sums_of_a_patch_equal_to_the_window_are_its_own_bit_for_bit():
+    # The search's exact-tie path relies on it: the same products added in the same order.
+    rng = np.random.default_rng(6)
+    ref = np.round(rng.random((1, 500)), 3) * 0.37
+    weights = rng.random(15)
+    weights[[0, 14]] = 0.0
+    sums = part_sums(ref, 486, weights, 7)
+    for q in range(0, 486, 7):
+        left = right = 0.0
+        for j in range(15):
+            if j < 7:
+                left += weights[j] * ref[0, q + j]
+            else:
+                right += weights[j] * ref[0, q + j]
+        assert sums[0, 0, q] == left and sums[0, 1, q] == right
 
 
 def _stressed(rng, kind, size):

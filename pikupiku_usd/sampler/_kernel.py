@@ -2,9 +2,8 @@
 
 Each mode's whole loop over a channel's frames (or a pair of twins' frames) runs in
 one numba function that releases the GIL, so :func:`pikupiku_usd.sampler.detail_many`
-can run channels on several threads; every choice is one call of the exact search of
-:mod:`pikupiku_usd.sampler._search` (described there), a joint twin step one of the tree
-search of :mod:`pikupiku_usd.sampler._tree`. :func:`run` and
+can run channels on several threads; every choice, a joint twin step's too, is one call
+of the exact search of :mod:`pikupiku_usd.sampler._search` (described there). :func:`run` and
 :func:`run_twins` build the kernels' inputs from a plan and run it.
 
 Lively mode with ``k > 1`` draws ``rng.integers(k_eff)`` at every frame, and
@@ -36,7 +35,6 @@ from pikupiku_usd.sampler._search import (
     search,
     search_listed,
 )
-from pikupiku_usd.sampler._tree import Tree, build_tree, search_tree
 
 # Block sizes of the levels of lower bounds in the compiled search. Any
 # positive sizes give the same result; these were tuned on the benchmark.
@@ -49,9 +47,9 @@ _NO_GUARD = 2**62
 
 
 class Centres(NamedTuple):
-    """The centres of the valid patches of each channel, sorted by value (the band)."""
+    """The valid patches of each channel; with lively mode's band, sorted by the value of their centre."""
 
-    values: np.ndarray  # (C, patches) ref[c, q + h], ascending in each row
+    values: np.ndarray  # (C, patches) ref[c, q + h], ascending in each row (with no band: none, (C, 0))
     patches: np.ndarray  # (C, patches) q
 
 
@@ -92,31 +90,9 @@ def band_interval(values, target, radius):
     return first, lo
 
 
-class Scratch(NamedTuple):
-    """The searches' room: the block search's rows, the tree search's stack of nodes and bounds."""
-
-    blocks: np.ndarray
-    nodes: np.ndarray
-    bounds: np.ndarray
-
-
-def _scratch(env: Envelopes, tree: Tree | None = None) -> Scratch:
-    size = 2 * (tree.depth if tree is not None else 0) + 4
-    return Scratch(
-        np.empty((4, max(env.lo_coarse.shape[2], env.span_coarse // env.span_fine, env.span_fine))),
-        np.empty(size, np.int64),
-        np.empty(size),
-    )
-
-
-#: What a single channel's lively loop is given for the tree it never searches (of the type).
-_NO_TREE = Tree(*(np.zeros(1, np.int64),) * 4, np.zeros((1, 1, 1)), np.zeros((1, 1, 1)), np.zeros(1, np.int64),
-                np.zeros(1, np.bool_), 0, 0)
-
-
-def _pair_tree(ref: np.ndarray, valid: np.ndarray, window: int, weights: np.ndarray) -> Tree:
-    """The tree over both twins' patches; positions weigh by their heaviest weight over the step kinds."""
-    return build_tree(ref, valid, 0, 2, window, np.ascontiguousarray(weights.max(axis=0)))
+def _scratch(env: Envelopes) -> np.ndarray:
+    """The block search's rows."""
+    return np.empty((4, max(env.lo_coarse.shape[2], env.span_coarse // env.span_fine, env.span_fine)))
 
 
 @njit(cache=True, nogil=True)
@@ -204,7 +180,7 @@ def _count_guarded(ref, centres, listed, banded, out, c0, c1, t, since, recent, 
 
 
 @njit(cache=True, nogil=True)
-def _step(ref, valid, blocked, terms, env, tree, centres, guard, band, k, rng, draw, scratch, out, best_d, best_i, t, c0, c1):
+def _step(ref, valid, blocked, terms, env, centres, guard, band, k, rng, draw, scratch, out, best_d, best_i, t, c0, c1):
     # One lively step (ALGORITHM.md "Lively mode", rule 7) of the channels c0 .. c1-1
     # searched together: one channel alone, or a joint step of twins.
     n = terms.weights.shape[1]
@@ -274,11 +250,8 @@ def _step(ref, valid, blocked, terms, env, tree, centres, guard, band, k, rng, d
             seed_q = prev_q
     if banded and listed.size * BAND_SHARE <= n_starts:
         search_listed(ref, out.window, terms, kind, listed, rule, c0, c1, seed_q, k, best_d, best_i)
-    elif c1 - c0 > 1:  # a joint step: the pair's tree
-        search_tree(ref, valid, out.window, terms, kind, tree, env, rule, c0, c1, seed_q, k, best_d, best_i,
-                    scratch.nodes, scratch.bounds)
     else:
-        search(ref, valid, out.window, terms, kind, env, rule, c0, c1, seed_q, k, best_d, best_i, scratch.blocks)
+        search(ref, valid, out.window, terms, kind, env, rule, c0, c1, seed_q, k, best_d, best_i, scratch)
     q = best_i[rng.integers(0, min(k, n_candidates))] if draw else best_i[0]
     f = q + h
     for c in range(c0, c1):
@@ -289,7 +262,7 @@ def _step(ref, valid, blocked, terms, env, tree, centres, guard, band, k, rng, d
 
 
 @njit(cache=True, nogil=True)
-def lively(ref, valid, blocked, terms, env, tree, centres, guard, band, k, rng, draw, scratch, out):
+def lively(ref, valid, blocked, terms, env, centres, guard, band, k, rng, draw, scratch, out):
     """Lively mode's steps (ALGORITHM.md, "Lively mode") over one channel (one row); fills ``out``.
 
     Terms kinds are the rows of :func:`pikupiku_usd.sampler._plan.lively_step_weights`.
@@ -299,28 +272,28 @@ def lively(ref, valid, blocked, terms, env, tree, centres, guard, band, k, rng, 
     best_d = np.empty(k)
     best_i = np.empty(k, np.int64)
     for t in range(blocked.shape[1]):
-        _step(ref, valid, blocked, terms, env, tree, centres, guard, band, k, rng, draw, scratch, out, best_d, best_i, t, 0, 1)
+        _step(ref, valid, blocked, terms, env, centres, guard, band, k, rng, draw, scratch, out, best_d, best_i, t, 0, 1)
 
 
 @njit(cache=True, nogil=True)
-def twins(ref, valid, blocked, joint, terms, env, tree, centres, guard, band, k, rng_a, rng_b, draw, scratch, out):
+def twins(ref, valid, blocked, joint, terms, env, centres, guard, band, k, rng_a, rng_b, draw, scratch, out):
     """Two coupled twins (ALGORITHM.md rule 7; rows 0 = A and 1 = B); fills ``out``.
 
-    At a ``joint`` step both rows are searched together, in the pair's ``tree`` (A's
-    generator draws); otherwise A's step and then B's, each alone with its own generator.
+    At a ``joint`` step both rows are searched together (A's generator draws); otherwise
+    A's step and then B's, each alone with its own generator.
     """
     best_d = np.empty(k)
     best_i = np.empty(k, np.int64)
     for t in range(blocked.shape[1]):
         if joint[t]:
-            _step(ref, valid, blocked, terms, env, tree, centres, guard, band, k, rng_a, draw, scratch, out, best_d, best_i, t, 0, 2)
+            _step(ref, valid, blocked, terms, env, centres, guard, band, k, rng_a, draw, scratch, out, best_d, best_i, t, 0, 2)
         else:
-            _step(ref, valid, blocked, terms, env, tree, centres, guard, band, k, rng_a, draw, scratch, out, best_d, best_i, t, 0, 1)
-            _step(ref, valid, blocked, terms, env, tree, centres, guard, band, k, rng_b, draw, scratch, out, best_d, best_i, t, 1, 2)
+            _step(ref, valid, blocked, terms, env, centres, guard, band, k, rng_a, draw, scratch, out, best_d, best_i, t, 0, 1)
+            _step(ref, valid, blocked, terms, env, centres, guard, band, k, rng_b, draw, scratch, out, best_d, best_i, t, 1, 2)
 
 
 #: The compiled functions a run calls from Python (what numba's cache must hold).
-ENTRY_KERNELS = (paper, lively, twins, build_tree)
+ENTRY_KERNELS = (paper, lively, twins)
 
 
 # ---------------------------------------------------------------------------
@@ -350,21 +323,42 @@ def by_value(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     stable insertion sort puts them right at about one comparison a value.
     """
     n = values.size
-    shift = np.uint64(max(1, (n - 1).bit_length()))
+    shift = max(1, (n - 1).bit_length())
     if shift > 40:
         order = np.argsort(values, kind="stable")
         return order, values[order]
-    bits = (values + 0.0).view(np.uint64)  # + 0.0: -0.0 is 0.0
-    keys = bits ^ np.where(bits >> np.uint64(63), np.uint64(0xFFFFFFFFFFFFFFFF), np.uint64(1 << 63))
-    keys >>= shift
-    keys <<= shift
-    keys |= np.arange(n, dtype=np.uint64)
+    keys = _keys(np.ascontiguousarray(values), shift)
     keys.sort()
-    order = (keys & np.uint64((1 << int(shift)) - 1)).astype(np.int64)
-    ordered = values[order]
+    order, ordered = _unpack(keys, values, shift)
     if not _settle(ordered, order, 8 * n):
         order = np.argsort(values, kind="stable")  # many near-equal values far apart: no shortcut
         ordered = values[order]
+    return order, ordered
+
+
+@njit(cache=True, nogil=True)
+def _keys(values, shift):
+    # Order-keeping integers of the values' bits (0.0 for -0.0), the lowest `shift`
+    # replaced by the position.
+    bits = values.view(np.uint64)
+    keys = np.empty(values.size, np.uint64)
+    top = np.uint64(1) << np.uint64(63)
+    cut = np.uint64(shift)
+    for i in range(values.size):
+        b = bits[i] if values[i] != 0.0 else np.uint64(0)
+        b = ~b if b & top else b | top
+        keys[i] = ((b >> cut) << cut) | np.uint64(i)
+    return keys
+
+
+@njit(cache=True, nogil=True)
+def _unpack(keys, values, shift):
+    mask = (np.uint64(1) << np.uint64(shift)) - np.uint64(1)
+    order = np.empty(keys.size, np.int64)
+    ordered = np.empty(keys.size)
+    for i in range(keys.size):
+        order[i] = np.int64(keys[i] & mask)
+        ordered[i] = values[order[i]]
     return order, ordered
 
 
@@ -391,25 +385,26 @@ def _envelopes(ref: np.ndarray, valid: np.ndarray, window: int, weights: np.ndar
     """What the search knows of ``ref``; the part sums are of the weights of step kind ``sums_kind``."""
     span_coarse, span_fine = SPANS
     n_starts = valid.size
-    samples = [by_value(row) for row in ref]
-    left, right = part_sums(ref, n_starts, weights, (window - 1) // 2)
+    rows = ref.shape[0]
     patches = np.flatnonzero(valid)
-    sums = []
-    for c in range(ref.shape[0]):
-        at, ordered = by_value(left[c, patches])
-        sums.append((ordered, right[c, patches[at]], patches[at]))
+    sums = part_sums(ref, n_starts, weights, (window - 1) // 2)
+    by_sum = np.empty((rows, 2, patches.size), np.int64)
+    sorted_sums = np.empty((rows, 2, 2, patches.size))
+    for c in range(rows):
+        for part in range(2):
+            at, sorted_sums[c, part, 0] = by_value(sums[c, part, patches])
+            by_sum[c, part] = patches[at]
+            sorted_sums[c, part, 1] = sums[c, 1 - part, by_sum[c, part]]
     fine = block_envelopes(ref, n_starts, window, span_fine)
     return Envelopes(
         *coarser_envelopes(*fine, span_coarse // span_fine),
         *fine,
         span_coarse,
         span_fine,
-        np.vstack([ordered for _, ordered in samples]),
-        np.vstack([order for order, _ in samples]),
         sums_kind,
-        left,
-        right,
-        *(np.vstack([row[i] for row in sums]) for i in range(3)),
+        sums,
+        by_sum,
+        sorted_sums,
         _SUM_SLACK * weights.sum() * np.abs(ref).max(axis=1),
     )
 
@@ -435,7 +430,7 @@ def run(plan: Plan) -> np.ndarray:
         draws = np.array([rng.integers(k) for _ in range(n_choices)], dtype=np.int64)
     rule = Rule(np.full(ref.shape, _NEVER, np.int64), _NO_GUARD, plan.half, np.zeros(1), np.inf)
     terms = kind_terms(np.vstack(plan.paper_weights()))
-    return paper(ref, valid, plan.blocked, terms, env, rule, draws, k, _scratch(env).blocks)
+    return paper(ref, valid, plan.blocked, terms, env, rule, draws, k, _scratch(env))
 
 
 def run_twins(plan: TwinPlan) -> tuple[np.ndarray, np.ndarray]:
@@ -454,19 +449,16 @@ def _run_lively(plans: tuple[Plan, ...], ref: np.ndarray, valid: np.ndarray, env
     first = plans[0]
     h = first.half
     length = first.blocked.size
-    # The patches' centres by value: the samples by value (env) that are a valid patch's centre.
-    values, patches = [], []
-    for c in range(len(plans)):
-        q = env.sorted_pos[c] - h
-        q = q[(q >= 0) & (q < valid.size)]
-        q = q[valid[q]]
-        values.append(ref[c, q + h])
-        patches.append(q)
-    centres = Centres(np.ascontiguousarray(np.vstack(values)), np.ascontiguousarray(np.vstack(patches)))
+    rows = len(plans)
+    patches = np.flatnonzero(valid)
+    if first.band is None:  # the candidates, in any order (the guard counts them)
+        centres = Centres(np.empty((rows, 0)), np.ascontiguousarray(np.broadcast_to(patches, (rows, patches.size))))
+    else:  # the patches by the value of their centre, for the band
+        by_centre = [by_value(ref[c, patches + h]) for c in range(rows)]
+        centres = Centres(np.vstack([values for _, values in by_centre]), np.vstack([patches[at] for at, _ in by_centre]))
     band = np.inf if first.band is None else first.band
     terms = kind_terms(lively_step_weights(first))
     blocked = np.ascontiguousarray(np.vstack([p.blocked for p in plans]))
-    rows = len(plans)
     out = Synthesis(
         np.empty((rows, length)),
         np.full(ref.shape, _NEVER, np.int64),
@@ -479,9 +471,8 @@ def _run_lively(plans: tuple[Plan, ...], ref: np.ndarray, valid: np.ndarray, env
     rngs = [np.random.default_rng(p.seed if p.k > 1 else 0) for p in plans]
     draw = first.k > 1
     if joint is None:
-        lively(ref, valid, blocked, terms, env, _NO_TREE, centres, first.guard, band, k, rngs[0], draw, _scratch(env), out)
+        lively(ref, valid, blocked, terms, env, centres, first.guard, band, k, rngs[0], draw, _scratch(env), out)
     else:
-        tree = _pair_tree(ref, valid, first.window, terms.weights)
-        twins(ref, valid, blocked, joint, terms, env, tree, centres, first.guard, band, k, rngs[0], rngs[1], draw,
-              _scratch(env, tree), out)
+        twins(ref, valid, blocked, joint, terms, env, centres, first.guard, band, k, rngs[0], rngs[1], draw,
+              _scratch(env), out)
     return tuple(out.s[c].copy() for c in range(rows))

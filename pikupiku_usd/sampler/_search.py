@@ -20,14 +20,23 @@ The search, per choice
    out, the first candidate of the next few patches, else ``q``, else none) is
    evaluated first. Its left part is the synthesized past itself, so it is nearly
    always the winner, and it gives a tight k-th best distance (the *limit*) at once.
-2. Value band (once k patches are known, so for k = 1 right after the seed): a
-   patch that can still enter has its heaviest term alone within the limit, so its
-   sample at that index lies within ``limit / w`` of the window's. The reference's samples are also kept sorted by value; when that band
-   holds at most ``1 / BAND_SHARE`` of the patches (the usual case: a tight limit
-   and a window away from the recording's most common values), only those
-   patches are visited, with early abandoning heaviest first, and the search ends
-   there. Otherwise (wide bands: long stretches at the window's level, such as
-   rest at 0), the block search below runs.
+2. Part sums band (inner steps: lively's kind 0, the paper's scan; once k patches are
+   known): by the triangle inequality a patch's distance is at least
+   ``|sum_left - x_left| + |sum_right - x_right|``, the weighted sums of its left part
+   (``j < h``) and right part against the window's, in each channel searched. Each
+   channel's patches are kept sorted by their left sum and, apart, by their right sum,
+   the other part's sum beside each (:func:`part_sums`). Of the channels' left and
+   right sums, the band within the limit (give or take the slack below) that holds
+   fewest patches is read in order when it holds at most ``1 / BAND_SHARE`` of them;
+   the patches whose sums bound passes are visited with early abandoning, and the
+   search ends there. This is what keeps the cost of a step from growing as fast as
+   the reference: a window that is a piece of real motion has few patches with both
+   sums near its own. When the k-th best distance is 0 already (rest against rest),
+   only a patch equal to the window can enter, and its sums are the window's bit for
+   bit (:func:`part_sums`), so the run of patches whose left sum is exactly the
+   window's, sorted by index, is read instead, up to the k-th best's index.
+   Otherwise (wide bands: a window near rest whose sums many patches share), and for
+   the steps at the ends, the block search below runs.
 3. Coarse blocks of ``span_coarse`` consecutive starts: a lower bound for each,
    ``sum_j w_j * max(0, lo[j] - W_j, W_j - hi[j])`` from sliding minima/maxima of
    the reference (:func:`block_envelopes`), computed for all blocks at once
@@ -54,15 +63,19 @@ Exactness argument (why the result is bit-for-bit the brute force's)
   computed distance bit for bit. That makes two tests
   safe: ``bound > limit`` (skip), and ``bound >= k-th best distance`` for patches
   whose indices all exceed the k-th best's (at best a tie, which loses on index).
-* The value band is widened by ``_BAND_MARGIN`` (relative and absolute) and
-  ``_TINY``, far more than the rounding of ``limit / w`` and of the band's ends. It
-  looks at the first channel searched: its heaviest term alone is <= the total.
 * Early abandoning adds terms in another order, so it only uses
   ``partial > limit``, where ``limit`` is the k-th best distance times
   ``1 + _MARGIN``, plus ``_TINY``; reordering a sum of N non-negative terms moves
   it by a relative ``2N * 2**-53`` at most (two channels), far below the margin (or, among
   subnormal numbers, by a few ``2**-1074``, far below ``_TINY``). The margin is
   kept on the block tests too, as a second line of defence.
+* The part sums are summed in ascending j too, but their bound is not a sum of the
+  distance's own terms, so it gets an absolute slack instead:
+  ``_SUM_SLACK * sum_j w_j * (max|ref| + max|window|)`` per channel (plus ``_TINY``).
+  Each sum of at most N terms is off by at most ``N * 2**-53`` of
+  ``sum_j w_j * max|.|``, the differences and their sum by a few ulps more, and the
+  computed distance by a relative ``N * 2**-53`` (covered by the limit's margin); the
+  slack is some 200 times all of that.
 * When the k-th best distance is exactly 0 no later patch can enter, so the
   search stops there.
 * The k best are kept sorted by ``(distance, index)``, the brute force's stable sort.
@@ -85,7 +98,7 @@ class Terms(NamedTuple):
 
     Of kind ``v``, with ``n = count[v]`` non-zero weights: ``rows[v, :n]`` in
     ascending j (block bounds, summed like the distance); ``order[v, :n]`` heaviest
-    first (the value band; after the head, early abandoning); ``head[v, :min(n, H)]``
+    first (early abandoning; in the blocks, after the head); ``head[v, :min(n, H)]``
     the H heaviest in ascending j (summed for whole blocks of patches).
     """
 
@@ -105,14 +118,10 @@ class Envelopes(NamedTuple):
     hi_fine: np.ndarray
     span_coarse: int  # patch starts a block, coarse a multiple of fine
     span_fine: int
-    sorted_val: np.ndarray  # (C, L) every sample of ref[c] by value (the value band)
-    sorted_pos: np.ndarray  # ... and its position in ref[c]
     sums_kind: int  # the step kind the part sums are of (-1: none)
-    sum_left: np.ndarray  # (C, starts) sum_j w_j ref[c, q + j] over the left part (j < h), of each patch q
-    sum_right: np.ndarray  # ... over the right part (j >= h)
-    sorted_left: np.ndarray  # (C, patches) sum_left of the valid patches, ascending in each row
-    sorted_right: np.ndarray  # ... their sum_right
-    sorted_patch: np.ndarray  # ... and q
+    sums: np.ndarray  # (C, 2, starts) sum_j w_j ref[c, q + j] of each patch q over its left part (j < h), its right part
+    by_sum: np.ndarray  # (C, 2, patches) the valid patches q by their left sum, by their right sum (ascending, ties by q)
+    sorted_sums: np.ndarray  # (C, 2, 2, patches) [c, part, i]: in the order by_sum[c, part], the sum of that part, the other's
     sum_slack: np.ndarray  # (C,) _SUM_SLACK * sum_j w_j * max|ref[c]|: the sums' rounding, and more
 
 
@@ -147,38 +156,13 @@ _MARGIN = 1e-10
 #: Absolute slack on the limit: below the normal range, rounding errors are absolute
 #: (up to 2**-1074 an operation), so a relative margin alone would not cover them.
 _TINY = 1e-300
-#: Relative and absolute slack on the value band of the heaviest term.
-_BAND_MARGIN = 1e-9
 #: Relative slack on the part sums' bound, of sum_j w_j * (max|ref| + max|window|): their
 #: rounding is at most a few times (N + 4) * 2**-53 of that (see the module docstring).
 _SUM_SLACK = 1e-12
-#: Visit a value band when it holds at most 1 / BAND_SHARE of the patches.
+#: Visit a band of part sums (and lively mode's band) when it holds at most 1 / BAND_SHARE of the patches.
 BAND_SHARE = 8
 #: Terms (heaviest weights) summed for whole fine blocks of patches at once.
 HEAD = 4
-
-
-@njit(cache=True, nogil=True)
-def _runs(values, span, suf_lo, suf_hi, pre_lo, pre_hi):
-    # Within aligned runs of `span` samples: the running min/max from each run's start
-    # on (pre) and from its end back (suf). Scalar carries: no loop reads what it wrote.
-    n = values.size
-    for a in range(0, n, span):
-        z = min(a + span, n)
-        small = large = values[a]
-        for i in range(a, z):
-            v = values[i]
-            small = v if v < small else small
-            large = v if v > large else large
-            pre_lo[i] = small
-            pre_hi[i] = large
-        small = large = values[z - 1]
-        for i in range(z - 1, a - 1, -1):
-            v = values[i]
-            small = v if v < small else small
-            large = v if v > large else large
-            suf_lo[i] = small
-            suf_hi[i] = large
 
 
 @njit(cache=True, nogil=True)
@@ -190,50 +174,68 @@ def block_envelopes(values, n_starts, window, span):
     ``[lo[c, j, m], hi[c, j, m]]``, and a row ``lo[c, j]`` is contiguous over blocks
     (the bound loop vectorises).
 
-    Van Herk / Gil-Werman: the span samples from ``i`` are the rest of ``i``'s aligned
-    run of ``span`` (a running min/max from the run's end back) and the start of the
-    next run up to ``i + span - 1`` (one from its start on), so the cost is a few
-    comparisons a sample whatever the span; exact, a min or max of the same samples.
+    Van Herk / Gil-Werman: the ``span`` samples from ``i`` are the rest of ``i``'s
+    aligned run of ``span`` (a running min/max from the run's end back) and the start of
+    the next run up to ``i + span - 1`` (one from its start on); so a block's envelopes
+    come from one pass back over its run and one forward over the next run's first
+    ``window - 1`` samples, a few comparisons a sample whatever the span. Exact: a min or
+    max of the same samples.
     """
     n_blocks = (n_starts + span - 1) // span
     length = values.shape[1]
     lo = np.empty((values.shape[0], window, n_blocks))
     hi = np.empty((values.shape[0], window, n_blocks))
-    suf_lo, suf_hi, pre_lo, pre_hi = np.empty(length), np.empty(length), np.empty(length), np.empty(length)
     for c in range(values.shape[0]):
-        _runs(values[c], span, suf_lo, suf_hi, pre_lo, pre_hi)
-        for j in range(window):
-            run_end = j - j % span + span  # of j's run, from m * span
-            for m in range(n_blocks):
-                i = m * span + j
-                e = min(i + span - 1, length - 1)
-                if e < m * span + run_end:  # the rest of i's run (cut at the end)
-                    lo[c, j, m], hi[c, j, m] = suf_lo[i], suf_hi[i]
-                else:
-                    lo[c, j, m] = min(suf_lo[i], pre_lo[e])
-                    hi[c, j, m] = max(suf_hi[i], pre_hi[e])
+        row = values[c]
+        for m in range(n_blocks):
+            # j lies in run m + j // span, at offset j % span. Back over the runs that
+            # hold some j: each j's suffix in its run (every j < window gets one).
+            for r in range(min(window - 1, length - 1 - m * span) // span, -1, -1):
+                a = (m + r) * span
+                z = min(a + span, length)
+                small, large = np.inf, -np.inf
+                for i in range(z - 1, a - 1, -1):
+                    v = row[i]
+                    small = v if v < small else small
+                    large = v if v > large else large
+                    j = i - m * span
+                    if j < window:
+                        lo[c, j, m], hi[c, j, m] = small, large
+            # Forward over the run after each j's: j's prefix there ends at j + span - 1.
+            for r in range((window - 1) // span + 1):
+                a = (m + r + 1) * span
+                small, large = np.inf, -np.inf
+                for t in range(span - 1):
+                    j = r * span + t + 1
+                    i = a + t
+                    if j >= window:
+                        break
+                    if i < length:  # else j's window is cut at the end: the prefix so far
+                        v = row[i]
+                        small = v if v < small else small
+                        large = v if v > large else large
+                    lo[c, j, m] = min(lo[c, j, m], small)
+                    hi[c, j, m] = max(hi[c, j, m], large)
     return lo, hi
 
 
 @njit(cache=True, nogil=True)
 def part_sums(ref, n_starts, weights, half):
-    """``(left, right)``: per channel and patch start q, ``sum_j w_j ref[c, q + j]`` over j < half and j >= half.
+    """``sums[c, 0, q]`` and ``sums[c, 1, q]``: ``sum_j w_j ref[c, q + j]`` over j < half and over j >= half.
 
-    Summed in ascending j; the search allows for their rounding with ``_SUM_SLACK``.
+    Per channel and patch start q, summed in ascending j from 0.0, as the search sums its
+    window's parts (so a patch equal to the window, where it weighs, has the same sums
+    bit for bit); the search allows for their rounding with ``_SUM_SLACK``.
     """
-    left = np.empty((ref.shape[0], n_starts))
-    right = np.empty((ref.shape[0], n_starts))
+    sums = np.zeros((ref.shape[0], 2, n_starts))
     for c in range(ref.shape[0]):
-        for q in range(n_starts):
-            a = 0.0
-            for j in range(half):
-                a += weights[j] * ref[c, q + j]
-            b = 0.0
-            for j in range(half, weights.size):
-                b += weights[j] * ref[c, q + j]
-            left[c, q] = a
-            right[c, q] = b
-    return left, right
+        for j in range(weights.size):  # j outer: each pass runs over all q (it vectorises)
+            w = weights[j]
+            out = sums[c, 0] if j < half else sums[c, 1]
+            row = ref[c, j : j + n_starts]
+            for q in range(n_starts):
+                out[q] += w * row[q]
+    return sums
 
 
 @njit(cache=True, nogil=True)
@@ -382,14 +384,41 @@ def excluded(ref, q, rule, c0, c1):
 
 
 @njit(cache=True, nogil=True)
+def _exact_ties(ref, window, weights, env, rule, c0, c1, seed_q, k, best_d, best_i, count, x_left, x_right):
+    # The k best are at distance 0: only a patch equal to the window (where it weighs)
+    # and of a lower index can enter. Its part sums are then the window's bit for bit
+    # (the same products of the same values, added in the same order; a weight of 0
+    # adds a zero, which changes no sum), so it is among the patches whose left sum is
+    # exactly the window's: a run of the sorted sums, in ascending index, read until an
+    # index past the k-th best's.
+    keys = env.sorted_sums[c0, 0, 0]
+    patches = env.by_sum[c0, 0]
+    x = x_left[0]
+    for idx in range(np.searchsorted(keys, x, side="left"), keys.size):
+        q = patches[idx]
+        if keys[idx] != x or q > best_i[k - 1]:
+            break
+        same = True
+        for c in range(c0, c1):
+            if env.sums[c, 0, q] != x_left[c - c0] or env.sums[c, 1, q] != x_right[c - c0]:
+                same = False
+        if not same or q == seed_q or excluded(ref, q, rule, c0, c1):
+            continue
+        d = _distance(ref, q, window, weights, c0, c1)
+        if d == 0.0:
+            count = _insert(best_d, best_i, count, k, d, q)
+    return count
+
+
+@njit(cache=True, nogil=True)
 def _sum_band(ref, window, weights, order, env, rule, c0, c1, seed_q, k, best_d, best_i, count, limit):
-    # The part sums' band (step 2, first): by the triangle inequality a patch's distance
-    # is at least |sum_left - x_left| + |sum_right - x_right| (each channel searched, its
-    # window's sums x), so within the limit, give or take the slack, its left sum lies
-    # within limit + slack of the window's in every channel. When that band of the
-    # channel where it is narrowest holds at most 1 / BAND_SHARE of the patches, the
-    # patches in it are visited (their sums first, read in order, then early abandoning)
-    # and the search is done; else nothing is, and (count, False) is returned.
+    # The part sums' band (step 2): by the triangle inequality a patch's distance is at
+    # least |sum_left - x_left| + |sum_right - x_right| (each channel searched, its
+    # window's sums x), so within the limit, give or take the slack, each of its sums
+    # lies within limit + slack of the window's, in every channel. When that band of the
+    # (channel, part) where it is narrowest holds at most 1 / BAND_SHARE of the patches,
+    # the patches in it are visited (their sums first, read in order, then early
+    # abandoning) and the search is done; else nothing is, and (count, False) is returned.
     n_channels = c1 - c0
     x_left = np.empty(n_channels)
     x_right = np.empty(n_channels)
@@ -410,29 +439,33 @@ def _sum_band(ref, window, weights, order, env, rule, c0, c1, seed_q, k, best_d,
         for j in range(window.shape[1]):
             total += weights[j]
         slack += env.sum_slack[c] + _SUM_SLACK * total * top
-    n_patches = env.sorted_left.shape[1]
+    n_patches = env.by_sum.shape[2]
+    if best_d[k - 1] == 0.0:
+        return _exact_ties(ref, window, weights, env, rule, c0, c1, seed_q, k, best_d, best_i, count, x_left, x_right), True
     radius = limit + slack
-    first, last, by = 0, n_patches + 1, c0
+    first, last, by, part = 0, n_patches + 1, c0, 0
     for c in range(c0, c1):
-        x = x_left[c - c0]
-        lo = np.searchsorted(env.sorted_left[c], x - radius, side="left")
-        hi = np.searchsorted(env.sorted_left[c], x + radius, side="right")
-        if hi - lo < last - first:
-            first, last, by = lo, hi, c
+        for side in range(2):
+            x = x_left[c - c0] if side == 0 else x_right[c - c0]
+            lo = np.searchsorted(env.sorted_sums[c, side, 0], x - radius, side="left")
+            hi = np.searchsorted(env.sorted_sums[c, side, 0], x + radius, side="right")
+            if hi - lo < last - first:
+                first, last, by, part = lo, hi, c, side
     if (last - first) * BAND_SHARE > n_patches:
         return count, False
-    keys_left = env.sorted_left[by]
-    keys_right = env.sorted_right[by]
-    patches = env.sorted_patch[by]
-    xl, xr = x_left[by - c0], x_right[by - c0]
+    keys = env.sorted_sums[by, part, 0]
+    others = env.sorted_sums[by, part, 1]
+    patches = env.by_sum[by, part]
+    x_key = x_left[by - c0] if part == 0 else x_right[by - c0]
+    x_other = x_right[by - c0] if part == 0 else x_left[by - c0]
     for idx in range(first, last):
-        bound = abs(keys_left[idx] - xl) + abs(keys_right[idx] - xr)
+        bound = abs(keys[idx] - x_key) + abs(others[idx] - x_other)
         if bound > limit + slack:
             continue
         q = patches[idx]
         for c in range(c0, c1):
             if c != by:
-                bound += abs(env.sum_left[c, q] - x_left[c - c0]) + abs(env.sum_right[c, q] - x_right[c - c0])
+                bound += abs(env.sums[c, 0, q] - x_left[c - c0]) + abs(env.sums[c, 1, q] - x_right[c - c0])
         if bound > limit + slack or q == seed_q:
             continue
         if _abandons(ref, q, window, weights, order, 0.0, limit, c0, c1) or excluded(ref, q, rule, c0, c1):
@@ -444,18 +477,17 @@ def _sum_band(ref, window, weights, order, env, rule, c0, c1, seed_q, k, best_d,
 
 @njit(cache=True, nogil=True)
 def seeded_band(ref, valid, window, terms, kind, env, rule, c0, c1, seed_q, k, best_d, best_i):
-    """The search's steps 1 and 2: the seed, then the value band when it is narrow; returns ``(count, done)``.
+    """The search's steps 1 and 2: the seed, then the part sums band when it is narrow; returns ``(count, done)``.
 
-    Every patch that can still enter has its heaviest term alone <= the limit, so its
-    sample there lies in a narrow band of values around the window's (in every channel
-    searched). When the band of the channel whose samples there are fewest holds at most
-    ``1 / BAND_SHARE`` of the patch starts, only those are visited (the search is then
-    done); otherwise nothing is.
+    After the seed, an inner step (kind ``env.sums_kind``) with k patches known tries
+    the narrowest band of part sums, of the channels searched (:func:`_sum_band`, and
+    the module docstring); when it holds at most ``1 / BAND_SHARE`` of the patches, or
+    the k best are at distance 0 already, its patches are visited and the search is
+    done; otherwise nothing is.
     """
     n_terms = terms.count[kind]
     weights = terms.weights[kind]
     order = terms.order[kind, :n_terms]
-    n_starts = valid.size
     count = 0
     if seed_q >= 0:
         count = _insert(best_d, best_i, count, k, _distance(ref, seed_q, window, weights, c0, c1), seed_q)
@@ -463,33 +495,10 @@ def seeded_band(ref, valid, window, terms, kind, env, rule, c0, c1, seed_q, k, b
     # alpha = 1 or in the finish): every distance is 0, no band to search.
     if count < k or order.size == 0:
         return count, False
-    limit = best_d[k - 1] * (1.0 + _MARGIN) + _TINY
-    if kind == env.sums_kind:
-        count, done = _sum_band(ref, window, weights, order, env, rule, c0, c1, seed_q, k, best_d, best_i, count, limit)
-        if done:
-            return count, True
-        limit = best_d[k - 1] * (1.0 + _MARGIN) + _TINY
-    lead = order[0]
-    first, last, sorted_pos = 0, n_starts + 1, env.sorted_pos[c0]
-    for c in range(c0, c1):
-        x = window[c, lead]
-        radius = limit / weights[lead] * (1.0 + _BAND_MARGIN) + _BAND_MARGIN * abs(x) + _TINY
-        lo = np.searchsorted(env.sorted_val[c], x - radius, side="left")
-        hi = np.searchsorted(env.sorted_val[c], x + radius, side="right")
-        if hi - lo < last - first:
-            first, last, sorted_pos = lo, hi, env.sorted_pos[c]
-    if (last - first) * BAND_SHARE > n_starts:
+    if kind != env.sums_kind:
         return count, False
-    for idx in range(first, last):
-        q = sorted_pos[idx] - lead
-        if q < 0 or q >= n_starts or not valid[q] or q == seed_q:
-            continue
-        # Left out by lively mode's rules: tested after the cheaper bound (few get here).
-        if _abandons(ref, q, window, weights, order, 0.0, limit, c0, c1) or excluded(ref, q, rule, c0, c1):
-            continue
-        count = _insert(best_d, best_i, count, k, _distance(ref, q, window, weights, c0, c1), q)
-        limit = best_d[k - 1] * (1.0 + _MARGIN) + _TINY
-    return count, True
+    limit = best_d[k - 1] * (1.0 + _MARGIN) + _TINY
+    return _sum_band(ref, window, weights, order, env, rule, c0, c1, seed_q, k, best_d, best_i, count, limit)
 
 
 @njit(cache=True, nogil=True)
@@ -500,8 +509,8 @@ def search(ref, valid, window, terms, kind, env, rule, c0, c1, seed_q, k, best_d
     candidate when ``valid[q]`` and not :func:`excluded`; its distance weighs by the
     terms of step kind ``kind``, each channel summed on its own and then added.
     ``seed_q`` (or -1; a candidate) is tried first to give a tight bound at once.
-    Then, in index order (see the module docstring): the value band of the channel
-    whose samples there are fewest, if it is narrow (:func:`seeded_band`); else coarse blocks (bounds of all computed at once), fine
+    Then (see the module docstring): the narrowest band of part sums, if it is narrow
+    (:func:`seeded_band`); else, in index order, coarse blocks (bounds of all computed at once), fine
     blocks inside each surviving coarse block, the head terms (heaviest weights) of
     each patch of a surviving fine block, the remaining terms with early abandoning,
     and the exact distance of what is left. Returns how many were found.
