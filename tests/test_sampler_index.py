@@ -73,6 +73,10 @@ def test_by_value_is_a_stable_argsort(values):
     order, ordered = by_value(values)
     np.testing.assert_array_equal(order, np.argsort(values, kind="stable"))
     np.testing.assert_array_equal(ordered, values[order])
+    among = np.flatnonzero(np.random.default_rng(7).random(values.size) < 0.6)
+    order, ordered = by_value(values, among)
+    np.testing.assert_array_equal(order, among[np.argsort(values[among], kind="stable")])
+    np.testing.assert_array_equal(ordered, values[order])
 
 
 def test_part_sums_are_the_weighted_sums_of_each_part():

@@ -312,8 +312,20 @@ def _stacked(plans: tuple[Plan, ...]) -> tuple[np.ndarray, np.ndarray]:
     return ref, valid
 
 
-def by_value(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``(order, values[order])``: the positions of ``values`` (1-D, finite) in ascending order of value, equal values by position.
+def by_value(values: np.ndarray, among: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """``(order, values[order])``: the positions (of ``among``, default all) in ascending order of value, equal values by position.
+
+    ``values`` is 1-D and finite, ``among`` ascending. See :func:`_sort_into`.
+    """
+    among = np.arange(values.size) if among is None else among
+    order, ordered = np.empty(among.size, np.int64), np.empty(among.size)
+    _sort_into(values, among, values, order, ordered, np.empty(among.size))
+    return order, ordered
+
+
+def _sort_into(values, among, beside, order, ordered, carried) -> None:
+    """Fill ``order`` with the positions ``among`` by ascending ``values`` (ties by position), ``ordered``
+    with their values and ``carried`` with ``beside`` at them.
 
     NumPy's argsort slows down on many equal values (rest in a recording: 4.9 ms for
     61,000 samples, 70 % of them one value, against 0.24 ms for a plain sort), so keys
@@ -322,83 +334,88 @@ def by_value(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     relative 1e-10 or less) come out by position, not value, next to each other; a
     stable insertion sort puts them right at about one comparison a value.
     """
-    n = values.size
-    shift = max(1, (n - 1).bit_length())
-    if shift > 40:
-        order = np.argsort(values, kind="stable")
-        return order, values[order]
-    keys = _keys(np.ascontiguousarray(values), shift)
-    keys.sort()
-    order, ordered = _unpack(keys, values, shift)
-    if not _settle(ordered, order, 8 * n):
-        order = np.argsort(values, kind="stable")  # many near-equal values far apart: no shortcut
-        ordered = values[order]
-    return order, ordered
+    shift = max(1, int(among[-1]).bit_length()) if among.size else 1
+    if shift <= 40:
+        keys = _keys(values, among, shift)
+        keys.sort()
+        if _unpack(keys, values, beside, shift, order, ordered, carried, 8 * among.size):
+            return
+    # Many near-equal values far apart (or positions past 2**40): no shortcut.
+    order[:] = among[np.argsort(values[among], kind="stable")]
+    ordered[:] = values[order]
+    carried[:] = beside[order]
 
 
 @njit(cache=True, nogil=True)
-def _keys(values, shift):
+def _keys(values, among, shift):
     # Order-keeping integers of the values' bits (0.0 for -0.0), the lowest `shift`
     # replaced by the position.
     bits = values.view(np.uint64)
-    keys = np.empty(values.size, np.uint64)
+    keys = np.empty(among.size, np.uint64)
     top = np.uint64(1) << np.uint64(63)
     cut = np.uint64(shift)
-    for i in range(values.size):
-        b = bits[i] if values[i] != 0.0 else np.uint64(0)
+    for i in range(among.size):
+        p = among[i]
+        b = bits[p] if values[p] != 0.0 else np.uint64(0)
         b = ~b if b & top else b | top
-        keys[i] = ((b >> cut) << cut) | np.uint64(i)
+        keys[i] = ((b >> cut) << cut) | np.uint64(p)
     return keys
 
 
 @njit(cache=True, nogil=True)
-def _unpack(keys, values, shift):
+def _unpack(keys, values, beside, shift, order, ordered, carried, budget):
+    # The sorted keys' positions, their values and `beside` at them; then a stable
+    # insertion sort by value of the three together (the values the keys left out of
+    # order are few and near their place). False, the arrays left half sorted, past
+    # `budget` moves.
     mask = (np.uint64(1) << np.uint64(shift)) - np.uint64(1)
-    order = np.empty(keys.size, np.int64)
-    ordered = np.empty(keys.size)
     for i in range(keys.size):
-        order[i] = np.int64(keys[i] & mask)
-        ordered[i] = values[order[i]]
-    return order, ordered
-
-
-@njit(cache=True, nogil=True)
-def _settle(ordered, order, budget):
-    # Insertion sort of `ordered` (and `order` with it), stable: the values that
-    # by_value's keys left out of order are few and near their place, so this costs
-    # about one comparison a value. False (the arrays left half sorted) past `budget` moves.
-    for i in range(1, ordered.size):
-        v, p = ordered[i], order[i]
+        p = np.int64(keys[i] & mask)
+        order[i] = p
+        ordered[i] = values[p]
+        carried[i] = beside[p]
+    for i in range(1, keys.size):
+        v, p, c = ordered[i], order[i], carried[i]
         m = i
         while m > 0 and ordered[m - 1] > v:
             ordered[m] = ordered[m - 1]
             order[m] = order[m - 1]
+            carried[m] = carried[m - 1]
             m -= 1
             budget -= 1
         if budget < 0:
             return False
-        ordered[m], order[m] = v, p
+        ordered[m], order[m], carried[m] = v, p, c
     return True
 
 
+def _by_sums(sums: np.ndarray, patches: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``Envelopes.by_sum`` and ``Envelopes.sorted_sums`` of the rows of ``sums`` (valid ``patches`` only)."""
+    by_sum = np.empty((sums.shape[0], 2, patches.size), np.int64)
+    sorted_sums = np.empty((sums.shape[0], 2, 2, patches.size))
+    for r in range(sums.shape[0]):
+        for part in range(2):
+            _sort_into(sums[r, part], patches, sums[r, 1 - part], by_sum[r, part], sorted_sums[r, part, 0], sorted_sums[r, part, 1])
+    return by_sum, sorted_sums
+
+
 def _envelopes(ref: np.ndarray, valid: np.ndarray, window: int, weights: np.ndarray, sums_kind: int) -> Envelopes:
-    """What the search knows of ``ref``; the part sums are of the weights of step kind ``sums_kind``."""
+    """What the search knows of ``ref``; the part sums are of the weights of step kind ``sums_kind``.
+
+    For twins (two rows) a third row of sums, the pair's (each part added over both).
+    """
     span_coarse, span_fine = SPANS
     n_starts = valid.size
-    rows = ref.shape[0]
     patches = np.flatnonzero(valid)
     sums = part_sums(ref, n_starts, weights, (window - 1) // 2)
-    by_sum = np.empty((rows, 2, patches.size), np.int64)
-    sorted_sums = np.empty((rows, 2, 2, patches.size))
-    for c in range(rows):
-        for part in range(2):
-            at, sorted_sums[c, part, 0] = by_value(sums[c, part, patches])
-            by_sum[c, part] = patches[at]
-            sorted_sums[c, part, 1] = sums[c, 1 - part, by_sum[c, part]]
-    fine = block_envelopes(ref, n_starts, window, span_fine)
+    if ref.shape[0] == 2:  # twins: the pair's sums too, for joint steps
+        sums = np.concatenate([sums, sums[:1] + sums[1:]])
+    lo, hi = block_envelopes(ref, n_starts, window, span_fine)
+    by_sum, sorted_sums = _by_sums(sums, patches)
     return Envelopes(
-        *coarser_envelopes(*fine, span_coarse // span_fine),
-        *fine,
+        *coarser_envelopes(lo, hi, span_coarse // span_fine),
+        lo,
+        hi,
         span_coarse,
         span_fine,
         sums_kind,
@@ -454,8 +471,8 @@ def _run_lively(plans: tuple[Plan, ...], ref: np.ndarray, valid: np.ndarray, env
     if first.band is None:  # the candidates, in any order (the guard counts them)
         centres = Centres(np.empty((rows, 0)), np.ascontiguousarray(np.broadcast_to(patches, (rows, patches.size))))
     else:  # the patches by the value of their centre, for the band
-        by_centre = [by_value(ref[c, patches + h]) for c in range(rows)]
-        centres = Centres(np.vstack([values for _, values in by_centre]), np.vstack([patches[at] for at, _ in by_centre]))
+        by_centre = [by_value(ref[c, h : h + valid.size], patches) for c in range(rows)]
+        centres = Centres(np.vstack([values for _, values in by_centre]), np.vstack([at for at, _ in by_centre]))
     band = np.inf if first.band is None else first.band
     terms = kind_terms(lively_step_weights(first))
     blocked = np.ascontiguousarray(np.vstack([p.blocked for p in plans]))

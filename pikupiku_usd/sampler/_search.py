@@ -119,9 +119,10 @@ class Envelopes(NamedTuple):
     span_coarse: int  # patch starts a block, coarse a multiple of fine
     span_fine: int
     sums_kind: int  # the step kind the part sums are of (-1: none)
-    sums: np.ndarray  # (C, 2, starts) sum_j w_j ref[c, q + j] of each patch q over its left part (j < h), its right part
-    by_sum: np.ndarray  # (C, 2, patches) the valid patches q by their left sum, by their right sum (ascending, ties by q)
-    sorted_sums: np.ndarray  # (C, 2, 2, patches) [c, part, i]: in the order by_sum[c, part], the sum of that part, the other's
+    sums: np.ndarray  # (R, 2, starts) sum_j w_j ref[c, q + j] of each patch q over its left part (j < h), its right part;
+    # R = C, but for twins (C = 2) a third row: the two channels' sums added (the pair's)
+    by_sum: np.ndarray  # (R, 2, patches) the valid patches q by their left sum, by their right sum (ascending, ties by q)
+    sorted_sums: np.ndarray  # (R, 2, 2, patches) [r, part, i]: in the order by_sum[r, part], the sum of that part, the other's
     sum_slack: np.ndarray  # (C,) _SUM_SLACK * sum_j w_j * max|ref[c]|: the sums' rounding, and more
 
 
@@ -384,7 +385,7 @@ def excluded(ref, q, rule, c0, c1):
 
 
 @njit(cache=True, nogil=True)
-def _exact_ties(ref, window, weights, env, rule, c0, c1, seed_q, k, best_d, best_i, count, x_left, x_right):
+def _exact_ties(ref, window, weights, env, rule, c0, c1, seed_q, k, best_d, best_i, count, x):
     # The k best are at distance 0: only a patch equal to the window (where it weighs)
     # and of a lower index can enter. Its part sums are then the window's bit for bit
     # (the same products of the same values, added in the same order; a weight of 0
@@ -393,14 +394,13 @@ def _exact_ties(ref, window, weights, env, rule, c0, c1, seed_q, k, best_d, best
     # index past the k-th best's.
     keys = env.sorted_sums[c0, 0, 0]
     patches = env.by_sum[c0, 0]
-    x = x_left[0]
-    for idx in range(np.searchsorted(keys, x, side="left"), keys.size):
+    for idx in range(np.searchsorted(keys, x[0, 0], side="left"), keys.size):
         q = patches[idx]
-        if keys[idx] != x or q > best_i[k - 1]:
+        if keys[idx] != x[0, 0] or q > best_i[k - 1]:
             break
         same = True
         for c in range(c0, c1):
-            if env.sums[c, 0, q] != x_left[c - c0] or env.sums[c, 1, q] != x_right[c - c0]:
+            if env.sums[c, 0, q] != x[c - c0, 0] or env.sums[c, 1, q] != x[c - c0, 1]:
                 same = False
         if not same or q == seed_q or excluded(ref, q, rule, c0, c1):
             continue
@@ -419,9 +419,12 @@ def _sum_band(ref, window, weights, order, env, rule, c0, c1, seed_q, k, best_d,
     # (channel, part) where it is narrowest holds at most 1 / BAND_SHARE of the patches,
     # the patches in it are visited (their sums first, read in order, then early
     # abandoning) and the search is done; else nothing is, and (count, False) is returned.
+    # A joint step of twins (two channels) has a third row: the pair's sums, each part's
+    # added over both (again at most the distance, by the triangle inequality; narrower
+    # than either twin's band when they move alike, for the limit is both distances).
     n_channels = c1 - c0
-    x_left = np.empty(n_channels)
-    x_right = np.empty(n_channels)
+    pair = n_channels == 2 and env.sums.shape[0] == 3
+    x = np.empty((n_channels + 1, 2))
     slack = _TINY
     for c in range(c0, c1):
         a = 0.0
@@ -434,21 +437,23 @@ def _sum_band(ref, window, weights, order, env, rule, c0, c1, seed_q, k, best_d,
             else:
                 b += weights[j] * window[c, j]
             top = max(top, abs(window[c, j]))
-        x_left[c - c0], x_right[c - c0] = a, b
+        x[c - c0, 0], x[c - c0, 1] = a, b
         total = 0.0
         for j in range(window.shape[1]):
             total += weights[j]
         slack += env.sum_slack[c] + _SUM_SLACK * total * top
     n_patches = env.by_sum.shape[2]
     if best_d[k - 1] == 0.0:
-        return _exact_ties(ref, window, weights, env, rule, c0, c1, seed_q, k, best_d, best_i, count, x_left, x_right), True
+        return _exact_ties(ref, window, weights, env, rule, c0, c1, seed_q, k, best_d, best_i, count, x), True
+    if pair:
+        x[2, 0], x[2, 1] = x[0, 0] + x[1, 0], x[0, 1] + x[1, 1]
     radius = limit + slack
     first, last, by, part = 0, n_patches + 1, c0, 0
-    for c in range(c0, c1):
+    for row in range(n_channels + 1 if pair else n_channels):
+        c = 2 if row == 2 else c0 + row
         for side in range(2):
-            x = x_left[c - c0] if side == 0 else x_right[c - c0]
-            lo = np.searchsorted(env.sorted_sums[c, side, 0], x - radius, side="left")
-            hi = np.searchsorted(env.sorted_sums[c, side, 0], x + radius, side="right")
+            lo = np.searchsorted(env.sorted_sums[c, side, 0], x[row, side] - radius, side="left")
+            hi = np.searchsorted(env.sorted_sums[c, side, 0], x[row, side] + radius, side="right")
             if hi - lo < last - first:
                 first, last, by, part = lo, hi, c, side
     if (last - first) * BAND_SHARE > n_patches:
@@ -456,16 +461,17 @@ def _sum_band(ref, window, weights, order, env, rule, c0, c1, seed_q, k, best_d,
     keys = env.sorted_sums[by, part, 0]
     others = env.sorted_sums[by, part, 1]
     patches = env.by_sum[by, part]
-    x_key = x_left[by - c0] if part == 0 else x_right[by - c0]
-    x_other = x_right[by - c0] if part == 0 else x_left[by - c0]
+    row = 2 if pair and by == 2 else by - c0
+    x_key, x_other = x[row, part], x[row, 1 - part]
     for idx in range(first, last):
         bound = abs(keys[idx] - x_key) + abs(others[idx] - x_other)
         if bound > limit + slack:
             continue
         q = patches[idx]
-        for c in range(c0, c1):
-            if c != by:
-                bound += abs(env.sums[c, 0, q] - x_left[c - c0]) + abs(env.sums[c, 1, q] - x_right[c - c0])
+        if row == 2 or n_channels > 1:  # the channels' own sums: a tighter bound
+            bound = 0.0
+            for c in range(c0, c1):
+                bound += abs(env.sums[c, 0, q] - x[c - c0, 0]) + abs(env.sums[c, 1, q] - x[c - c0, 1])
         if bound > limit + slack or q == seed_q:
             continue
         if _abandons(ref, q, window, weights, order, 0.0, limit, c0, c1) or excluded(ref, q, rule, c0, c1):
