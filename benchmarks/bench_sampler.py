@@ -201,6 +201,8 @@ def growth(recordings, n_channels: int, repeat: int, factors=(1, 2, 4, 8, 32)) -
     """Time per frame against references of ``factors`` x W1's size: both modes, twins, the
     exhaustive search (one channel, up to 8x) and the k-d tree peer (paper mode's scan)."""
     rows = []
+    warm = growth_jobs(recordings, 1, 1, SamplerOptions(mode="paper"))[0]
+    kd_tree_peer(replace(warm, blocked=warm.blocked[:60]))  # scipy's import and first call, not timed
     for factor in factors:
         cells = {}
         for mode in ("lively", "paper"):

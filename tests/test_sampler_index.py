@@ -16,8 +16,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from pikupiku_usd.sampler import detail, detail_brute_force, detail_twins, detail_twins_brute_force
-from pikupiku_usd.sampler._kernel import by_value
-from pikupiku_usd.sampler._search import block_envelopes, coarser_envelopes, part_sums
+from pikupiku_usd.sampler._index import block_envelopes, by_value, coarser_envelopes, part_sums
 
 
 @settings(max_examples=200, deadline=None)

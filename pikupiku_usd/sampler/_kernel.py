@@ -22,23 +22,9 @@ import numpy as np
 from numba import njit
 
 from pikupiku_usd.sampler._plan import Plan, TwinPlan, joint_steps, lively_step_weights
-from pikupiku_usd.sampler._search import (
-    BAND_SHARE,
-    Envelopes,
-    Rule,
-    _SUM_SLACK,
-    block_envelopes,
-    coarser_envelopes,
-    excluded,
-    kind_terms,
-    part_sums,
-    search,
-    search_listed,
-)
+from pikupiku_usd.sampler._index import Index, build, by_value
+from pikupiku_usd.sampler._search import BAND_SHARE, Rule, excluded, kind_terms, search, search_listed
 
-# Block sizes of the levels of lower bounds in the compiled search. Any
-# positive sizes give the same result; these were tuned on the benchmark.
-SPANS = (256, 16)  # coarse, fine; coarse a multiple of fine
 #: Patches after the previous one tried as the seed of a lively step.
 _SEED_PROBES = 8
 #: "Never copied" and "no guard" for Rule.
@@ -90,7 +76,7 @@ def band_interval(values, target, radius):
     return first, lo
 
 
-def _scratch(env: Envelopes) -> np.ndarray:
+def _scratch(env: Index) -> np.ndarray:
     """The block search's rows."""
     return np.empty((4, max(env.lo_coarse.shape[2], env.span_coarse // env.span_fine, env.span_fine)))
 
@@ -312,120 +298,6 @@ def _stacked(plans: tuple[Plan, ...]) -> tuple[np.ndarray, np.ndarray]:
     return ref, valid
 
 
-def by_value(values: np.ndarray, among: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """``(order, values[order])``: the positions (of ``among``, default all) in ascending order of value, equal values by position.
-
-    ``values`` is 1-D and finite, ``among`` ascending. See :func:`_sort_into`.
-    """
-    among = np.arange(values.size) if among is None else among
-    order, ordered = np.empty(among.size, np.int64), np.empty(among.size)
-    _sort_into(values, among, values, order, ordered, np.empty(among.size))
-    return order, ordered
-
-
-def _sort_into(values, among, beside, order, ordered, carried) -> None:
-    """Fill ``order`` with the positions ``among`` by ascending ``values`` (ties by position), ``ordered``
-    with their values and ``carried`` with ``beside`` at them.
-
-    NumPy's argsort slows down on many equal values (rest in a recording: 4.9 ms for
-    61,000 samples, 70 % of them one value, against 0.24 ms for a plain sort), so keys
-    are sorted instead: each value's bits made an order-keeping unsigned integer, its
-    lowest bits replaced by the position. Values that differ only in those bits (a
-    relative 1e-10 or less) come out by position, not value, next to each other; a
-    stable insertion sort puts them right at about one comparison a value.
-    """
-    shift = max(1, int(among[-1]).bit_length()) if among.size else 1
-    if shift <= 40:
-        keys = _keys(values, among, shift)
-        keys.sort()
-        if _unpack(keys, values, beside, shift, order, ordered, carried, 8 * among.size):
-            return
-    # Many near-equal values far apart (or positions past 2**40): no shortcut.
-    order[:] = among[np.argsort(values[among], kind="stable")]
-    ordered[:] = values[order]
-    carried[:] = beside[order]
-
-
-@njit(cache=True, nogil=True)
-def _keys(values, among, shift):
-    # Order-keeping integers of the values' bits (0.0 for -0.0), the lowest `shift`
-    # replaced by the position.
-    bits = values.view(np.uint64)
-    keys = np.empty(among.size, np.uint64)
-    top = np.uint64(1) << np.uint64(63)
-    cut = np.uint64(shift)
-    for i in range(among.size):
-        p = among[i]
-        b = bits[p] if values[p] != 0.0 else np.uint64(0)
-        b = ~b if b & top else b | top
-        keys[i] = ((b >> cut) << cut) | np.uint64(p)
-    return keys
-
-
-@njit(cache=True, nogil=True)
-def _unpack(keys, values, beside, shift, order, ordered, carried, budget):
-    # The sorted keys' positions, their values and `beside` at them; then a stable
-    # insertion sort by value of the three together (the values the keys left out of
-    # order are few and near their place). False, the arrays left half sorted, past
-    # `budget` moves.
-    mask = (np.uint64(1) << np.uint64(shift)) - np.uint64(1)
-    for i in range(keys.size):
-        p = np.int64(keys[i] & mask)
-        order[i] = p
-        ordered[i] = values[p]
-        carried[i] = beside[p]
-    for i in range(1, keys.size):
-        v, p, c = ordered[i], order[i], carried[i]
-        m = i
-        while m > 0 and ordered[m - 1] > v:
-            ordered[m] = ordered[m - 1]
-            order[m] = order[m - 1]
-            carried[m] = carried[m - 1]
-            m -= 1
-            budget -= 1
-        if budget < 0:
-            return False
-        ordered[m], order[m], carried[m] = v, p, c
-    return True
-
-
-def _by_sums(sums: np.ndarray, patches: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``Envelopes.by_sum`` and ``Envelopes.sorted_sums`` of the rows of ``sums`` (valid ``patches`` only)."""
-    by_sum = np.empty((sums.shape[0], 2, patches.size), np.int64)
-    sorted_sums = np.empty((sums.shape[0], 2, 2, patches.size))
-    for r in range(sums.shape[0]):
-        for part in range(2):
-            _sort_into(sums[r, part], patches, sums[r, 1 - part], by_sum[r, part], sorted_sums[r, part, 0], sorted_sums[r, part, 1])
-    return by_sum, sorted_sums
-
-
-def _envelopes(ref: np.ndarray, valid: np.ndarray, window: int, weights: np.ndarray, sums_kind: int) -> Envelopes:
-    """What the search knows of ``ref``; the part sums are of the weights of step kind ``sums_kind``.
-
-    For twins (two rows) a third row of sums, the pair's (each part added over both).
-    """
-    span_coarse, span_fine = SPANS
-    n_starts = valid.size
-    patches = np.flatnonzero(valid)
-    sums = part_sums(ref, n_starts, weights, (window - 1) // 2)
-    if ref.shape[0] == 2:  # twins: the pair's sums too, for joint steps
-        sums = np.concatenate([sums, sums[:1] + sums[1:]])
-    lo, hi = block_envelopes(ref, n_starts, window, span_fine)
-    by_sum, sorted_sums = _by_sums(sums, patches)
-    return Envelopes(
-        *coarser_envelopes(lo, hi, span_coarse // span_fine),
-        lo,
-        hi,
-        span_coarse,
-        span_fine,
-        sums_kind,
-        sums,
-        by_sum,
-        sorted_sums,
-        _SUM_SLACK * weights.sum() * np.abs(ref).max(axis=1),
-    )
-
-
 def run(plan: Plan) -> np.ndarray:
     """The detailed curve of a plan, by the compiled exact search."""
     if plan.unchanged:
@@ -435,7 +307,7 @@ def run(plan: Plan) -> np.ndarray:
     # The k nearest of fewer than k patches are all of them: size the buffers by that.
     k = min(plan.k, int(valid.sum()))
     # The part sums are of the inner steps: lively's kind 0, the paper's scan (kind 1).
-    env = _envelopes(ref, valid, n, plan.weights, 0 if plan.mode == "lively" else 1)
+    env = build(ref, valid, n, plan.weights, 0 if plan.mode == "lively" else 1)
     if plan.mode == "lively":
         return _run_lively((plan,), ref, valid, env, k)[0]
     n_choices = plan.blocked.size - n + 2  # start, T - N scan frames, finish
@@ -456,13 +328,13 @@ def run_twins(plan: TwinPlan) -> tuple[np.ndarray, np.ndarray]:
         return plan.a.blocked.copy(), plan.b.blocked.copy()
     ref, valid = _stacked((plan.a, plan.b))
     k = min(plan.a.k, int(valid.sum()))
-    env = _envelopes(ref, valid, plan.a.window, plan.a.weights, 0)
+    env = build(ref, valid, plan.a.window, plan.a.weights, 0)
     joint = joint_steps(plan.a.blocked, plan.b.blocked, plan.a.window, plan.tolerance)
     a, b = _run_lively((plan.a, plan.b), ref, valid, env, k, joint)
     return a, b
 
 
-def _run_lively(plans: tuple[Plan, ...], ref: np.ndarray, valid: np.ndarray, env: Envelopes, k: int, joint=None):
+def _run_lively(plans: tuple[Plan, ...], ref: np.ndarray, valid: np.ndarray, env: Index, k: int, joint=None):
     first = plans[0]
     h = first.half
     length = first.blocked.size

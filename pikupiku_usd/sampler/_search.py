@@ -23,23 +23,24 @@ The search, per choice
 2. Part sums band (inner steps: lively's kind 0, the paper's scan; once k patches are
    known): by the triangle inequality a patch's distance is at least
    ``|sum_left - x_left| + |sum_right - x_right|``, the weighted sums of its left part
-   (``j < h``) and right part against the window's, in each channel searched. Each
-   channel's patches are kept sorted by their left sum and, apart, by their right sum,
-   the other part's sum beside each (:func:`part_sums`). Of the channels' left and
-   right sums, the band within the limit (give or take the slack below) that holds
+   (``j < h``) and right part against the window's, in each channel searched. The
+   index (:mod:`pikupiku_usd.sampler._index`) keeps each channel's patches sorted by
+   their left sum and, apart, by their right sum, the other part's sum beside each;
+   for twins, the pair's sums too (each part added over both twins, for joint steps).
+   Of these, the band within the limit (give or take the slack below) that holds
    fewest patches is read in order when it holds at most ``1 / BAND_SHARE`` of them;
    the patches whose sums bound passes are visited with early abandoning, and the
    search ends there. This is what keeps the cost of a step from growing as fast as
    the reference: a window that is a piece of real motion has few patches with both
    sums near its own. When the k-th best distance is 0 already (rest against rest),
    only a patch equal to the window can enter, and its sums are the window's bit for
-   bit (:func:`part_sums`), so the run of patches whose left sum is exactly the
-   window's, sorted by index, is read instead, up to the k-th best's index.
-   Otherwise (wide bands: a window near rest whose sums many patches share), and for
-   the steps at the ends, the block search below runs.
+   bit (the index sums them as the search sums the window), so the run of patches
+   whose left sum is exactly the window's, sorted by index, is read instead, up to the
+   k-th best's index. Otherwise (wide bands: a window near rest whose sums many
+   patches share), and for the steps at the ends, the block search below runs.
 3. Coarse blocks of ``span_coarse`` consecutive starts: a lower bound for each,
-   ``sum_j w_j * max(0, lo[j] - W_j, W_j - hi[j])`` from sliding minima/maxima of
-   the reference (:func:`block_envelopes`), computed for all blocks at once
+   ``sum_j w_j * max(0, lo[j] - W_j, W_j - hi[j])`` from the index's block envelopes
+   (sliding minima/maxima of the reference), computed for all blocks at once
    (vectorised over blocks). Blocks past the limit are skipped.
 4. Fine blocks of ``span_fine`` starts inside each surviving coarse block: the same
    bound with tighter envelopes, first from the heaviest weights only (which shuts
@@ -71,7 +72,7 @@ Exactness argument (why the result is bit-for-bit the brute force's)
   kept on the block tests too, as a second line of defence.
 * The part sums are summed in ascending j too, but their bound is not a sum of the
   distance's own terms, so it gets an absolute slack instead:
-  ``_SUM_SLACK * sum_j w_j * (max|ref| + max|window|)`` per channel (plus ``_TINY``).
+  ``SUM_SLACK * sum_j w_j * (max|ref| + max|window|)`` per channel (plus ``_TINY``).
   Each sum of at most N terms is off by at most ``N * 2**-53`` of
   ``sum_j w_j * max|.|``, the differences and their sum by a few ulps more, and the
   computed distance by a relative ``N * 2**-53`` (covered by the limit's margin); the
@@ -92,6 +93,8 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
+from pikupiku_usd.sampler._index import SUM_SLACK
+
 
 class Terms(NamedTuple):
     """The weights of each kind of step (one row a kind) and the orders the search visits their terms in.
@@ -107,23 +110,6 @@ class Terms(NamedTuple):
     order: np.ndarray  # (kinds, N) int64
     head: np.ndarray  # (kinds, H) int64
     count: np.ndarray  # (kinds,) int64
-
-
-class Envelopes(NamedTuple):
-    """What the search knows of each channel's reference beyond its samples (one row a channel)."""
-
-    lo_coarse: np.ndarray  # (C, N, blocks) block_envelopes over coarse blocks
-    hi_coarse: np.ndarray
-    lo_fine: np.ndarray  # ... over fine blocks
-    hi_fine: np.ndarray
-    span_coarse: int  # patch starts a block, coarse a multiple of fine
-    span_fine: int
-    sums_kind: int  # the step kind the part sums are of (-1: none)
-    sums: np.ndarray  # (R, 2, starts) sum_j w_j ref[c, q + j] of each patch q over its left part (j < h), its right part;
-    # R = C, but for twins (C = 2) a third row: the two channels' sums added (the pair's)
-    by_sum: np.ndarray  # (R, 2, patches) the valid patches q by their left sum, by their right sum (ascending, ties by q)
-    sorted_sums: np.ndarray  # (R, 2, 2, patches) [r, part, i]: in the order by_sum[r, part], the sum of that part, the other's
-    sum_slack: np.ndarray  # (C,) _SUM_SLACK * sum_j w_j * max|ref[c]|: the sums' rounding, and more
 
 
 class Rule(NamedTuple):
@@ -157,109 +143,10 @@ _MARGIN = 1e-10
 #: Absolute slack on the limit: below the normal range, rounding errors are absolute
 #: (up to 2**-1074 an operation), so a relative margin alone would not cover them.
 _TINY = 1e-300
-#: Relative slack on the part sums' bound, of sum_j w_j * (max|ref| + max|window|): their
-#: rounding is at most a few times (N + 4) * 2**-53 of that (see the module docstring).
-_SUM_SLACK = 1e-12
 #: Visit a band of part sums (and lively mode's band) when it holds at most 1 / BAND_SHARE of the patches.
 BAND_SHARE = 8
 #: Terms (heaviest weights) summed for whole fine blocks of patches at once.
 HEAD = 4
-
-
-@njit(cache=True, nogil=True)
-def block_envelopes(values, n_starts, window, span):
-    """Envelopes of blocks of ``span`` consecutive patch starts, per channel, laid out block-major.
-
-    ``lo[c, j, m] = min(values[c, m*span + j : m*span + j + span])`` (cut at the
-    end), so sample j of every patch of channel c starting in block m lies in
-    ``[lo[c, j, m], hi[c, j, m]]``, and a row ``lo[c, j]`` is contiguous over blocks
-    (the bound loop vectorises).
-
-    Van Herk / Gil-Werman: the ``span`` samples from ``i`` are the rest of ``i``'s
-    aligned run of ``span`` (a running min/max from the run's end back) and the start of
-    the next run up to ``i + span - 1`` (one from its start on); so a block's envelopes
-    come from one pass back over its run and one forward over the next run's first
-    ``window - 1`` samples, a few comparisons a sample whatever the span. Exact: a min or
-    max of the same samples.
-    """
-    n_blocks = (n_starts + span - 1) // span
-    length = values.shape[1]
-    lo = np.empty((values.shape[0], window, n_blocks))
-    hi = np.empty((values.shape[0], window, n_blocks))
-    for c in range(values.shape[0]):
-        row = values[c]
-        for m in range(n_blocks):
-            # j lies in run m + j // span, at offset j % span. Back over the runs that
-            # hold some j: each j's suffix in its run (every j < window gets one).
-            for r in range(min(window - 1, length - 1 - m * span) // span, -1, -1):
-                a = (m + r) * span
-                z = min(a + span, length)
-                small, large = np.inf, -np.inf
-                for i in range(z - 1, a - 1, -1):
-                    v = row[i]
-                    small = v if v < small else small
-                    large = v if v > large else large
-                    j = i - m * span
-                    if j < window:
-                        lo[c, j, m], hi[c, j, m] = small, large
-            # Forward over the run after each j's: j's prefix there ends at j + span - 1.
-            for r in range((window - 1) // span + 1):
-                a = (m + r + 1) * span
-                small, large = np.inf, -np.inf
-                for t in range(span - 1):
-                    j = r * span + t + 1
-                    i = a + t
-                    if j >= window:
-                        break
-                    if i < length:  # else j's window is cut at the end: the prefix so far
-                        v = row[i]
-                        small = v if v < small else small
-                        large = v if v > large else large
-                    lo[c, j, m] = min(lo[c, j, m], small)
-                    hi[c, j, m] = max(hi[c, j, m], large)
-    return lo, hi
-
-
-@njit(cache=True, nogil=True)
-def part_sums(ref, n_starts, weights, half):
-    """``sums[c, 0, q]`` and ``sums[c, 1, q]``: ``sum_j w_j ref[c, q + j]`` over j < half and over j >= half.
-
-    Per channel and patch start q, summed in ascending j from 0.0, as the search sums its
-    window's parts (so a patch equal to the window, where it weighs, has the same sums
-    bit for bit); the search allows for their rounding with ``_SUM_SLACK``.
-    """
-    sums = np.zeros((ref.shape[0], 2, n_starts))
-    for c in range(ref.shape[0]):
-        for j in range(weights.size):  # j outer: each pass runs over all q (it vectorises)
-            w = weights[j]
-            out = sums[c, 0] if j < half else sums[c, 1]
-            row = ref[c, j : j + n_starts]
-            for q in range(n_starts):
-                out[q] += w * row[q]
-    return sums
-
-
-@njit(cache=True, nogil=True)
-def coarser_envelopes(lo, hi, per):
-    """Envelopes of blocks of ``per`` consecutive blocks of ``lo``/``hi`` (:func:`block_envelopes`'s layout).
-
-    Sample j of every patch starting in a coarse block lies in the envelopes of its
-    fine blocks, so in their min / max: a bound as safe as the coarse block's own
-    (equal but at the reference's end, where it can only be tighter).
-    """
-    n_fine = lo.shape[2]
-    n_coarse = (n_fine + per - 1) // per
-    c_lo = np.empty((lo.shape[0], lo.shape[1], n_coarse))
-    c_hi = np.empty((lo.shape[0], lo.shape[1], n_coarse))
-    for c in range(lo.shape[0]):
-        for j in range(lo.shape[1]):
-            for m in range(n_coarse):
-                small, large = np.inf, -np.inf
-                for f in range(m * per, min(m * per + per, n_fine)):
-                    small = min(small, lo[c, j, f])
-                    large = max(large, hi[c, j, f])
-                c_lo[c, j, m], c_hi[c, j, m] = small, large
-    return c_lo, c_hi
 
 
 @njit(cache=True, nogil=True)
@@ -441,7 +328,7 @@ def _sum_band(ref, window, weights, order, env, rule, c0, c1, seed_q, k, best_d,
         total = 0.0
         for j in range(window.shape[1]):
             total += weights[j]
-        slack += env.sum_slack[c] + _SUM_SLACK * total * top
+        slack += env.sum_slack[c] + SUM_SLACK * total * top
     n_patches = env.by_sum.shape[2]
     if best_d[k - 1] == 0.0:
         return _exact_ties(ref, window, weights, env, rule, c0, c1, seed_q, k, best_d, best_i, count, x), True
