@@ -199,32 +199,39 @@ def kd_tree_peer(job: ChannelJob) -> np.ndarray:
 
 def growth(recordings, n_channels: int, repeat: int, factors=(1, 2, 4, 8, 32)) -> list[str]:
     """Time per frame against references of ``factors`` x W1's size: both modes, twins, the
-    exhaustive search (one channel, up to 8x) and the k-d tree peer (paper mode's scan)."""
-    rows = []
+    exhaustive search (one channel, up to 8x) and the k-d tree peer (paper mode's scan).
+
+    The compiled paths of every size are timed in turns, ``repeat`` rounds, each keeping its
+    best CPU time: a busy moment of the shared machine then spoils one round of every size,
+    not every round of one size (the table is about the ratios between sizes)."""
     warm = growth_jobs(recordings, 1, 1, SamplerOptions(mode="paper"))[0]
     kd_tree_peer(replace(warm, blocked=warm.blocked[:60]))  # scipy's import and first call, not timed
+    functions, frames, cells = {}, {}, {factor: {} for factor in factors}
     for factor in factors:
-        cells = {}
         for mode in ("lively", "paper"):
             jobs = growth_jobs(recordings, n_channels, factor, SamplerOptions(mode=mode))
-            frames = sum(j.blocked.size for j in jobs)
-            timed = best_of(repeat, {mode: lambda: [detail(j.blocked, j.references, **j.options.as_kwargs()) for j in jobs]})
-            cells[mode] = timed[mode][1] / frames * 1e6  # CPU time, one thread
+            functions[factor, mode] = lambda jobs=jobs: [detail(j.blocked, j.references, **j.options.as_kwargs()) for j in jobs]
+            frames[factor, mode] = sum(j.blocked.size for j in jobs)
             if factor <= 8:
                 j = jobs[0]
                 c = time.process_time()
                 detail_brute_force(j.blocked, j.references, **j.options.as_kwargs())
-                cells[f"brute {mode}"] = (time.process_time() - c) / j.blocked.size * 1e6
+                cells[factor][f"brute {mode}"] = (time.process_time() - c) / j.blocked.size * 1e6
         twins, pairs = as_twins(growth_jobs(recordings, n_channels, factor, SamplerOptions(mode="lively")), 0.02)
-        timed = best_of(repeat, {"twins": lambda: detail_many(twins, pairs=pairs, workers=1)})
-        cells["twins"] = timed["twins"][1] / (len(pairs) * FRAMES) * 1e6
+        functions[factor, "twins"] = lambda twins=twins, pairs=pairs: detail_many(twins, pairs=pairs, workers=1)
+        frames[factor, "twins"] = len(pairs) * FRAMES
         peer_jobs = growth_jobs(recordings, 1, factor, SamplerOptions(mode="paper"))
         c = time.process_time()
         kd_tree_peer(peer_jobs[0])
-        cells["k-d tree peer"] = (time.process_time() - c) / FRAMES * 1e6
-        frames_ref = sum(r.size for r in peer_jobs[0].references)
-        rows.append((factor, frames_ref, cells))
-        print(f"  {factor:>2}x ({frames_ref} reference frames): " + ", ".join(f"{k} {v:.1f} us" for k, v in cells.items()))
+        cells[factor]["k-d tree peer"] = (time.process_time() - c) / FRAMES * 1e6
+        cells[factor]["frames"] = sum(r.size for r in peer_jobs[0].references)
+    for (factor, what), (_, cpu, _) in best_of(repeat, functions).items():
+        cells[factor][what] = cpu / frames[factor, what] * 1e6  # CPU time, one thread
+    rows = []
+    for factor in factors:
+        frames_ref = cells[factor].pop("frames")
+        rows.append((factor, frames_ref, cells[factor]))
+        print(f"  {factor:>2}x ({frames_ref} reference frames): " + ", ".join(f"{k} {v:.1f} us" for k, v in cells[factor].items()))
     table = ["| reference size | lively | paper | twins (a pair) | brute force lively / paper | k-d tree peer (paper scan) |",
              "|---|---|---|---|---|---|"]
     base = rows[0][2]
@@ -377,7 +384,7 @@ def main(argv=None) -> int:
         )
     if not args.quick:
         print("\ngrowth: CPU time per frame, one thread, against references of 1x .. 32x W1's size:")
-        print("\n".join(growth(recordings, 4, max(1, args.repeat // 2))))
+        print("\n".join(growth(recordings, 4, args.repeat)))
     return 0 if all(r["identical"] for pair in results.values() for r in pair) else 1
 
 
