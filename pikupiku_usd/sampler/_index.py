@@ -247,3 +247,7 @@ def build(ref: np.ndarray, valid: np.ndarray, window: int, weights: np.ndarray, 
         sorted_sums,
         SUM_SLACK * weights.sum() * np.abs(ref).max(axis=1),
     )
+
+
+#: The index's compiled functions that are called from Python (what numba's cache must hold).
+ENTRY_KERNELS = (part_sums, block_envelopes, coarser_envelopes, _keys, _unpack)

@@ -22,7 +22,7 @@ import numpy as np
 from numba import njit
 
 from pikupiku_usd.sampler._plan import Plan, TwinPlan, joint_steps, lively_step_weights
-from pikupiku_usd.sampler._index import Index, build, by_value
+from pikupiku_usd.sampler._index import ENTRY_KERNELS as INDEX_KERNELS, Index, build, by_value
 from pikupiku_usd.sampler._search import BAND_SHARE, Rule, excluded, kind_terms, search, search_listed
 
 #: Patches after the previous one tried as the seed of a lively step.
@@ -279,7 +279,7 @@ def twins(ref, valid, blocked, joint, terms, env, centres, guard, band, k, rng_a
 
 
 #: The compiled functions a run calls from Python (what numba's cache must hold).
-ENTRY_KERNELS = (paper, lively, twins)
+ENTRY_KERNELS = (paper, lively, twins, *INDEX_KERNELS)
 
 
 # ---------------------------------------------------------------------------
