@@ -94,6 +94,23 @@ def ignore_file_size_signal() -> None:
         signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
 
 
+def interruption(exc: BaseException) -> Interrupted | None:
+    """The :class:`Interrupted` that ``exc`` stands for: itself, or one it was raised from.
+
+    A signal can land in code that wraps what it raises: Python 3.11 turns an exception
+    in a descriptor's ``__set_name__`` (run while a class body is made, as when a
+    library is being imported) into a ``RuntimeError`` whose cause is the original.
+    Such a run was still stopped by the signal, and must end as one.
+    """
+    seen = set()
+    while exc is not None and id(exc) not in seen and len(seen) < 64:
+        if isinstance(exc, Interrupted):
+            return exc
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return None
+
+
 def pending() -> int | None:
     """The stopping signal that arrived during the current :func:`deferred` block, if any."""
     if threading.current_thread() is not threading.main_thread() or not _main.depth:

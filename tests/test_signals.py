@@ -202,3 +202,47 @@ def test_a_signal_from_outside_very_early(tmp_path, signame, delay):
     else:
         _assert_stopped(code, err, signame)
     _assert_nothing_written(tmp_path)
+
+
+# --- a signal inside code that wraps what it raises ------------------------------------------
+
+
+class _RaisesOnSetName:
+    """A descriptor whose ``__set_name__`` is where the signal lands (as in a library's import)."""
+
+    def __set_name__(self, owner, name):
+        raise _signals.Interrupted(signal.SIGTERM)
+
+
+def _import_with_a_signal_in_it(args, argv):
+    class Library:  # noqa: F841 - making the class runs __set_name__
+        attribute = _RaisesOnSetName()
+
+    return 0
+
+
+def test_interruption_finds_a_signal_that_python_wrapped():
+    try:
+        _import_with_a_signal_in_it(None, None)
+    except BaseException as exc:  # noqa: BLE001 - RuntimeError on Python 3.11, Interrupted on 3.12+
+        caught = exc
+    stop = _signals.interruption(caught)
+    assert isinstance(stop, _signals.Interrupted) and stop.signum == signal.SIGTERM
+    assert _signals.interruption(RuntimeError("unrelated")) is None
+    try:
+        raise ValueError("outer") from KeyError("inner")
+    except ValueError as exc:
+        assert _signals.interruption(exc) is None
+
+
+def test_a_signal_python_wrapped_still_ends_the_run_as_interrupted(monkeypatch, capsys, restore_handlers):
+    # Seen in CI: SIGTERM while scipy.stats was being imported came out as a RuntimeError
+    # ("Error calling __set_name__ ...") and a traceback, exit 1.
+    from pikupiku_usd import cli
+    from pikupiku_usd.cli import detail as detail_command
+
+    monkeypatch.setattr(detail_command, "run", _import_with_a_signal_in_it)
+    code = cli.main(["in.usda", "out.usda", "--map", "map.yaml"])
+    err = capsys.readouterr().err
+    assert code == 128 + signal.SIGTERM
+    assert err.strip() == "pikupiku-usd: interrupted by SIGTERM; nothing written"

@@ -62,8 +62,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return _main(list(sys.argv[1:] if argv is None else argv))
     except KeyboardInterrupt as exc:  # Interrupted (SIGINT, SIGTERM, SIGHUP) or a plain Ctrl-C
-        print(f"{PROG}: interrupted by {getattr(exc, 'name', 'SIGINT')}; nothing written", file=sys.stderr)
-        return 128 + getattr(exc, "signum", signal.SIGINT)
+        return _interrupted(exc)
+    except Exception as exc:  # a signal that landed where Python wraps what is raised
+        stop = _signals.interruption(exc)
+        if stop is None:
+            raise
+        return _interrupted(stop)
+
+
+def _interrupted(exc: KeyboardInterrupt) -> int:
+    print(f"{PROG}: interrupted by {getattr(exc, 'name', 'SIGINT')}; nothing written", file=sys.stderr)
+    return 128 + getattr(exc, "signum", signal.SIGINT)
 
 
 def _main(argv: list[str]) -> int:
