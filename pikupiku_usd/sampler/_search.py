@@ -313,11 +313,14 @@ def _sum_band(ref, window, weights, order, env, rule, c0, c1, seed_q, k, best_d,
     pair = n_channels == 2 and env.sums.shape[0] == 3
     x = np.empty((n_channels + 1, 2))
     slack = _TINY
+    half = (window.shape[1] - 1) // 2
+    total = 0.0
+    for j in range(window.shape[1]):
+        total += weights[j]
     for c in range(c0, c1):
         a = 0.0
         b = 0.0
         top = 0.0
-        half = (window.shape[1] - 1) // 2
         for j in range(window.shape[1]):
             if j < half:
                 a += weights[j] * window[c, j]
@@ -325,9 +328,6 @@ def _sum_band(ref, window, weights, order, env, rule, c0, c1, seed_q, k, best_d,
                 b += weights[j] * window[c, j]
             top = max(top, abs(window[c, j]))
         x[c - c0, 0], x[c - c0, 1] = a, b
-        total = 0.0
-        for j in range(window.shape[1]):
-            total += weights[j]
         slack += env.sum_slack[c] + SUM_SLACK * total * top
     n_patches = env.by_sum.shape[2]
     if best_d[k - 1] == 0.0:
@@ -369,6 +369,18 @@ def _sum_band(ref, window, weights, order, env, rule, c0, c1, seed_q, k, best_d,
 
 
 @njit(cache=True, nogil=True)
+def _seeded(ref, window, terms, kind, c0, c1, seed_q, k, best_d, best_i):
+    # The step kind's weights and its terms heaviest first, and the k best after the
+    # seed (or -1: none) is entered: (weights, order, count).
+    weights = terms.weights[kind]
+    order = terms.order[kind, : terms.count[kind]]
+    count = 0
+    if seed_q >= 0:
+        count = _insert(best_d, best_i, count, k, _distance(ref, seed_q, window, weights, c0, c1), seed_q)
+    return weights, order, count
+
+
+@njit(cache=True, nogil=True)
 def seeded_band(ref, valid, window, terms, kind, env, rule, c0, c1, seed_q, k, best_d, best_i):
     """The search's steps 1 and 2: the seed, then the part sums band when it is narrow; returns ``(count, done)``.
 
@@ -378,12 +390,7 @@ def seeded_band(ref, valid, window, terms, kind, env, rule, c0, c1, seed_q, k, b
     the k best are at distance 0 already, its patches are visited and the search is
     done; otherwise nothing is.
     """
-    n_terms = terms.count[kind]
-    weights = terms.weights[kind]
-    order = terms.order[kind, :n_terms]
-    count = 0
-    if seed_q >= 0:
-        count = _insert(best_d, best_i, count, k, _distance(ref, seed_q, window, weights, c0, c1), seed_q)
+    weights, order, count = _seeded(ref, window, terms, kind, c0, c1, seed_q, k, best_d, best_i)
     # No non-zero weight (a left part whose falloff underflows, sigma < ~0.026, with
     # alpha = 1 or in the finish): every distance is 0, no band to search.
     if count < k or order.size == 0:
@@ -501,12 +508,7 @@ def search_listed(ref, window, terms, kind, listed, rule, c0, c1, seed_q, k, bes
 
     Used for a narrow band: early abandoning, heaviest terms first, once k are known.
     """
-    n_terms = terms.count[kind]
-    weights = terms.weights[kind]
-    order = terms.order[kind, :n_terms]
-    count = 0
-    if seed_q >= 0:
-        count = _insert(best_d, best_i, count, k, _distance(ref, seed_q, window, weights, c0, c1), seed_q)
+    weights, order, count = _seeded(ref, window, terms, kind, c0, c1, seed_q, k, best_d, best_i)
     limit = best_d[k - 1] * (1.0 + _MARGIN) + _TINY if count == k else np.inf
     for q in listed:
         if q == seed_q:
