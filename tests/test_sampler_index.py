@@ -107,10 +107,10 @@ def test_part_sums_of_a_patch_equal_to_the_window_are_its_own_bit_for_bit():
 
 
 def _stressed(rng, kind, size):
-    """A reference that tempts the index's shortcuts."""
+    """A reference of ``size`` samples that tempts the index's shortcuts."""
     if kind == "copies":  # a few motifs, each repeated many times: many equal patches
         motifs = [np.round(rng.random(int(rng.integers(3, 20))), 1) for _ in range(3)]
-        return np.concatenate([motifs[i] for i in rng.integers(0, 3, size // 8 + 1)])[:size]
+        return np.concatenate([motifs[i] for i in rng.integers(0, 3, size // 3 + 1)])[:size]  # motifs of >= 3: size
     if kind == "plateau ulps":  # plateaus whose sums differ by rounding only
         levels = rng.choice([0.0, 0.1, 0.3], size // 40 + 1)
         base = np.repeat(levels, 40)[:size]
