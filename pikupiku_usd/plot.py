@@ -35,7 +35,7 @@ def choose_results(
     return chosen[:max_panels]
 
 
-def _label(result: ChannelResult) -> str:
+def panel_title(result: ChannelResult) -> str:
     """Panel title: animation, channel, AU and the options, on one line above the curves."""
     # A USD animation is named by its prim path (last component: "happy"); a glTF one
     # "/animations/0(Key|Take 001)/nodes/2(Head)": the last name in parentheses, so that
@@ -45,6 +45,13 @@ def _label(result: ChannelResult) -> str:
     o = result.options
     extra = (f"  k={o.k}" if o.k != 1 else "") + (f"  strength={result.strength:g}" if result.strength != 1 else "")
     return f"{anim}: {result.channel} ({result.action_unit or 'by name'})   {o.mode}  N={o.window}  α={o.alpha:g}{extra}"
+
+
+def value_range(results: Sequence[ChannelResult]) -> tuple[float, float]:
+    """The panels' shared value scale: 0..1, widened to the lowest and highest value plotted."""
+    top = max(1.0, max(float(max(r.blocked.max(), r.detailed.max())) for r in results))
+    bottom = min(0.0, min(float(min(r.blocked.min(), r.detailed.min())) for r in results))
+    return bottom, top
 
 
 def figure_for(results: Sequence[ChannelResult], *, columns: int = 3):
@@ -60,12 +67,11 @@ def figure_for(results: Sequence[ChannelResult], *, columns: int = 3):
     rows = math.ceil(n / columns)
     fig = Figure(figsize=(PANEL_SIZE[0] * columns, PANEL_SIZE[1] * rows + 0.6), dpi=DPI, layout="constrained")
     axes = fig.subplots(rows, columns, squeeze=False, sharey=True)
-    top = max(1.0, max(float(max(r.blocked.max(), r.detailed.max())) for r in results))
-    bottom = min(0.0, min(float(min(r.blocked.min(), r.detailed.min())) for r in results))
+    bottom, top = value_range(results)
     for ax, result in zip(axes.flat, results):
         ax.plot(result.times, result.blocked, color="#888888", linewidth=1.6, label="blocked")
         ax.plot(result.times, result.detailed, color="#d1495b", linewidth=1.0, label="detailed")
-        ax.set_title(_label(result), fontsize=9, loc="left")
+        ax.set_title(panel_title(result), fontsize=9, loc="left")
         ax.set_ylim(bottom - 0.02, top + 0.02)
         ax.grid(True, linewidth=0.3, alpha=0.5)
         ax.tick_params(labelsize=7)

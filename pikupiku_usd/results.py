@@ -108,6 +108,8 @@ class RunSummary:
     quality: QualitySummary | None = None
     twins: tuple[TwinResult, ...] = ()
     twins_summary: TwinsSummary | None = None
+    #: the shot's row of the review page (:class:`pikupiku_usd.review.ShotReview`), when one was asked for
+    review: Any = field(default=None, repr=False, compare=False)
 
     def text(self) -> str:
         """The closing paragraph: what was done, which channels the built-in take filled, a line per

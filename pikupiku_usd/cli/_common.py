@@ -111,6 +111,31 @@ def add_detail_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quiet", "-q", action="store_true", help="no progress bar, warnings or summary")
 
 
+def add_review_options(parser) -> None:
+    """``--review REVIEW_DIR`` and ``--review-previews``, as the single-file command and the batch take them."""
+    parser.add_argument(
+        "--review", type=Path, metavar="REVIEW_DIR",
+        help="write a review page, REVIEW_DIR/index.html, with its images beside it (created if missing): each shot's "
+             "status or error, quality figures against the README's targets, channels left as blocked and plot; "
+             "it opens from file:// with no network",
+    )
+    parser.add_argument(
+        "--review-previews", action="store_true",
+        help="the review page shows each animation's preview GIF too (a preview per shot: slower)",
+    )
+
+
+def review_request(args: argparse.Namespace):
+    """The :class:`pikupiku_usd.pipeline.Review` the review options ask for, or None."""
+    from ..pipeline import Review
+
+    if args.review is None:
+        if args.review_previews:
+            raise UsageError("--review-previews adds the previews to the review page: give --review REVIEW_DIR too")
+        return None
+    return Review(folder=args.review, previews=args.review_previews)
+
+
 def sampler_overrides(args: argparse.Namespace) -> dict:
     """The per-channel options given on the command line (those left out are not overrides)."""
     return {name: getattr(args, name) for name in opts.OPTION_NAMES if getattr(args, name, None) is not None}

@@ -9,7 +9,7 @@ import warnings
 from pathlib import Path
 
 from ..errors import OutputError, PikupikuWarning
-from ._common import PROG, Progress, add_detail_options, error_line, positive_int, run_options
+from ._common import PROG, Progress, add_detail_options, add_review_options, error_line, positive_int, review_request, run_options
 
 NAME = "batch"
 HELP = "detail many animation files (folders, patterns, @list.txt) on all cores or a Dask cluster"
@@ -42,6 +42,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="leave shots whose output records the same input, map, references, options and tool version",
     )
     parser.add_argument("--report", metavar="FILE.json", help="write every shot's status, error, frames and time as JSON")
+    add_review_options(parser)
     own = set(parser._actions)
     add_detail_options(parser)
     # option string -> (a detail option?, values it takes), to find the detail options in argv
@@ -114,6 +115,7 @@ def run(args: argparse.Namespace, argv: list[str]) -> int:
 
     if args.report and Path(args.report).suffix.lower() != ".json":
         raise OutputError(f"{args.report}: --report writes JSON; give a file name ending in .json")
+    review = review_request(args)
     facs_map = load_map(args.map)
     progress = Progress(enabled=not args.quiet, desc="shots", unit="shot")
     shots = _Shots(progress)
@@ -122,7 +124,7 @@ def run(args: argparse.Namespace, argv: list[str]) -> int:
             args.inputs, args.out_dir, facs_map, run_options(args),
             suffix=args.suffix, jobs=args.jobs, scheduler=args.scheduler, skip_existing=args.skip_existing,
             arguments=detail_arguments(args.option_table, argv, absolute=bool(args.scheduler)),
-            progress=progress, on_result=shots,
+            progress=progress, on_result=shots, review=review,
         )
     except KeyboardInterrupt as exc:  # Ctrl-C, or SIGTERM / SIGHUP (Interrupted)
         progress.close()

@@ -6,7 +6,9 @@ import argparse
 import sys
 from pathlib import Path
 
-from ._common import Progress, UsageError, add_detail_options, announce_compile, positive_int, run_options
+from ._common import (
+    Progress, UsageError, add_detail_options, add_review_options, announce_compile, positive_int, review_request, run_options,
+)
 
 NAME = "detail"
 HELP = "detail one animation file (the default: 'pikupiku-usd IN OUT --map MAP')"
@@ -30,6 +32,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--preview", metavar="OUT.gif",
         help="blocked | detailed face preview (.gif, or .mp4 with the [video] extra); one file per animation, OUT_NAME.gif",
     )
+    add_review_options(extras)
 
 
 def run(args: argparse.Namespace, argv: list[str]) -> int:
@@ -46,6 +49,7 @@ def run(args: argparse.Namespace, argv: list[str]) -> int:
         plot_max=args.plot_max,
         report=Path(args.report) if args.report else None,
         preview=Path(args.preview) if args.preview else None,
+        review=review_request(args),
     )
     facs_map = load_map(args.map)
     announce_compile(args.quiet)

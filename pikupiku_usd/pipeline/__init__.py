@@ -15,7 +15,7 @@ from ..mapping import IDLE_REASON, skips_idle
 from ..reference.library import ReferenceLibrary
 from ..results import ChannelResult, RunSummary, TwinResult, Untouched
 from .channels import DetailedAnimations, detail_animations
-from .run_options import Extras, RunOptions, channel_seed
+from .run_options import Extras, Review, RunOptions, channel_seed
 from .shot import detail_file
 
 __all__ = [
@@ -27,6 +27,7 @@ __all__ = [
     "DetailedAnimations",
     "Extras",
     "ReferenceLibrary",
+    "Review",
     "RunOptions",
     "RunSummary",
     "TwinResult",

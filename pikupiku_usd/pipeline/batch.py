@@ -22,7 +22,7 @@ from typing import Any, Callable, Iterator, Sequence
 from .. import __version__, _signals
 from ..errors import InputError
 from ..mapping import FacsMap
-from .run_options import RunOptions
+from .run_options import Review, RunOptions
 from .shots import Shot, plan_shots
 from .task import DONE, FAILED, SKIPPED, ShotResult, Task, run_digests, run_shot, run_shot_in_thread, warm_up
 
@@ -225,6 +225,7 @@ def detail_batch(
     arguments: Sequence[str] | None = None,
     progress: ProgressCallback | None = None,
     on_result: ResultCallback | None = None,
+    review: Review | None = None,
 ) -> BatchSummary:
     """Detail many animation files, each as :func:`~.shot.detail_file` would.
 
@@ -252,6 +253,10 @@ def detail_batch(
     progress : callable(done, total), optional
     on_result : callable(ShotResult), optional
         Called as each shot ends (in the calling thread).
+    review : Review, optional
+        Each shot makes its row of the review page where it runs (``ShotResult.review``); with
+        ``review.folder`` the page (``index.html`` and its images) is written there once every
+        shot has ended, failed ones included (:func:`pikupiku_usd.review.write_review`).
 
     Raises
     ------
@@ -265,13 +270,17 @@ def detail_batch(
     """
     started = time.perf_counter()
     shots = plan_shots(inputs, out_dir, suffix=suffix)
+    if review is not None and review.folder is not None:
+        from ..review import check_review_folder
+
+        check_review_folder(review.folder)
     if jobs is not None and jobs < 1:
         raise InputError(f"--jobs {jobs}: give a whole number >= 1")
     if options.workers is None:
         options = dataclasses.replace(options, workers=1)
     tasks = [
         Task(shot, facs_map, options, None if arguments is None else (str(shot.input), str(shot.output), *arguments),
-              skip_existing, {})
+              skip_existing, {}, None if review is None else Review(previews=review.previews))
         for shot in shots
     ]
     if scheduler:
@@ -300,5 +309,10 @@ def detail_batch(
             compile_kernels()  # fill numba's cache once, so the workers load the kernels instead of compiling them
         _run_local(tasks, jobs, report)
     order = {t.shot.input: i for i, t in enumerate(tasks)}
-    return BatchSummary(tuple(sorted(results, key=lambda r: order.get(r.input, 0))), time.perf_counter() - started)
+    ordered = tuple(sorted(results, key=lambda r: order.get(r.input, 0)))
+    if review is not None and review.folder is not None:
+        from ..review import write_batch_review
+
+        write_batch_review(review.folder, ordered, previews=review.previews)
+    return BatchSummary(ordered, time.perf_counter() - started)
 

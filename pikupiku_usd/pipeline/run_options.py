@@ -52,6 +52,17 @@ def _run_options(fields: dict[str, Any]) -> "RunOptions":
 
 
 @dataclass(frozen=True, kw_only=True)
+class Review:
+    """The review page (``--review``): its folder, and whether it shows each shot's preview GIFs.
+
+    ``folder`` None makes only the shot's row (a batch's shot: the batch writes the page).
+    """
+
+    folder: Path | None = None
+    previews: bool = False
+
+
+@dataclass(frozen=True, kw_only=True)
 class Extras:
     """Files a run writes besides its output, all or nothing with it."""
 
@@ -61,6 +72,8 @@ class Extras:
     report: Path | None = None
     #: a blocked | detailed preview of the face (``.gif`` or ``.mp4``; one per animation)
     preview: Path | None = None
+    #: the review page (``REVIEW_DIR/index.html`` and its images), or the shot's row of a batch's page
+    review: Review | None = None
 
     def paths(self) -> tuple[Path, ...]:
         return tuple(p for p in (self.plot, self.report, self.preview) if p is not None)

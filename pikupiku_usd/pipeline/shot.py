@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 import time
 from dataclasses import replace
@@ -17,7 +18,7 @@ from ..reference.library import ReferenceLibrary
 from ..results import ChannelResult, RunSummary, report, write_json
 from .channels import ProgressCallback, detail_animations
 from .provenance import provenance
-from .run_options import Extras, RunOptions
+from .run_options import Extras, Review, RunOptions
 
 
 def run_record(facs_map: FacsMap, options: RunOptions) -> dict[str, Any]:
@@ -103,8 +104,15 @@ def detail_file(
         twins=done.twins,
         twins_summary=quality.summarize_twins([t.quality for t in done.twins]),
     )
+    review = extras.review
+    row = None
+    if review is not None:
+        from ..review import shot_review
+
+        row = shot_review(summary, animations=done.animations, previews=review.previews,
+                          allow_external_uris=options.allow_external_uris)
     written: list[Path] = []
-    with output_transaction():
+    with _review_folder(review), output_transaction():
         chosen = _plotted(extras, done.results)
         formats.write(
             output_path,
@@ -129,7 +137,20 @@ def detail_file(
             written += write_preview(
                 input_path, done.animations, extras.preview, allow_external_uris=options.allow_external_uris
             )
-    return replace(summary, extras=tuple(written), seconds=time.perf_counter() - started)
+        if review is not None and review.folder is not None:
+            from ..review import write_review
+
+            written += write_review(review.folder, [row], previews=review.previews)
+    return replace(summary, extras=tuple(written), seconds=time.perf_counter() - started, review=row)
+
+
+def _review_folder(review: Review | None):
+    """The review folder, made for the run's transaction and removed again if the run fails."""
+    if review is None or review.folder is None:
+        return contextlib.nullcontext()
+    from ..review import review_folder
+
+    return review_folder(review.folder)
 
 
 def _check_extras(extras: Extras, output_path: Path) -> None:
@@ -143,6 +164,10 @@ def _check_extras(extras: Extras, output_path: Path) -> None:
 
         if extras.preview.suffix.lower() not in ENCODERS:
             raise OutputError(f"{extras.preview}: --preview writes {' or '.join(ENCODERS)}; give a file name ending in one of them")
+    if extras.review is not None and extras.review.folder is not None:
+        from ..review import check_review_folder
+
+        check_review_folder(extras.review.folder)
     paths = [output_path, *extras.paths()]
     if len({p.resolve() for p in paths}) != len(paths):
         raise OutputError(f"{output_path}: the output, --plot and --report must be different files; give each its own name")

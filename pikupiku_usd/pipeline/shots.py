@@ -117,14 +117,15 @@ def collect_inputs(inputs: Sequence[str | os.PathLike], *, skip: str | os.PathLi
     return found
 
 
-def _check_out_dir(out_dir: Path) -> None:
+def check_out_folder(out_dir: Path, option: str = "--out-dir") -> None:
+    """Refuse an output folder (created if missing) that is a file or cannot be made or written."""
     if out_dir.exists() and not out_dir.is_dir():
-        raise OutputError(f"{out_dir}: --out-dir is a file; give a folder (it is created if missing)")
+        raise OutputError(f"{out_dir}: {option} is a file; give a folder (it is created if missing)")
     existing = out_dir.absolute()
     while not existing.exists():
         existing = existing.parent
     if not existing.is_dir() or not os.access(existing, os.W_OK | os.X_OK):
-        raise OutputError(f"{out_dir}: cannot write in {existing} ({unwritable(existing)}); choose a writable --out-dir")
+        raise OutputError(f"{out_dir}: cannot write in {existing} ({unwritable(existing)}); choose a writable {option}")
 
 
 def plan_shots(inputs: Sequence[str | os.PathLike], out_dir: str | os.PathLike, *, suffix: str = "") -> list[Shot]:
@@ -146,7 +147,7 @@ def plan_shots(inputs: Sequence[str | os.PathLike], out_dir: str | os.PathLike, 
     if "/" in suffix or os.sep in suffix or suffix in (".", ".."):
         raise InputError(f"--suffix {suffix!r}: a suffix is added to file names; give one without '/' (for example _detailed)")
     out_dir = Path(out_dir)
-    _check_out_dir(out_dir)
+    check_out_folder(out_dir)
     found = collect_inputs(inputs, skip=out_dir)
     common = os.path.commonpath([os.path.abspath(base) for _, base in found])
     shots = []

@@ -13,7 +13,7 @@ import threading
 import time
 import warnings
 from collections import OrderedDict
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterator, Mapping
 
@@ -21,7 +21,7 @@ from .. import __version__, formats
 from .._write_faults import write_error
 from ..errors import PikupikuError, PikupikuWarning
 from ..mapping import FacsMap
-from .run_options import RunOptions
+from .run_options import Extras, Review, RunOptions
 from .shot import detail_file
 from .shots import Shot
 
@@ -41,6 +41,8 @@ class ShotResult:
     frames: int = 0
     seconds: float = 0.0
     warnings: tuple[str, ...] = ()
+    #: the shot's row of the review page (:class:`pikupiku_usd.review.ShotReview`), when one is asked for
+    review: Any = field(default=None, repr=False, compare=False)
 
     def error_line(self) -> str:
         """The failure as one line naming the shot (``SHOT: message``)."""
@@ -135,6 +137,8 @@ class Task:
     argv: tuple[str, ...] | None
     skip_existing: bool
     digests: Mapping[str, Any]
+    #: the shot's row of the review page to make (its ``folder`` None: the batch writes the page)
+    review: Review | None = None
 
 
 #: reference libraries of this process, the most recent last: a worker loads a run's
@@ -231,6 +235,7 @@ def run_shot(task: Task, collect: Callable[[], contextlib.AbstractContextManager
             summary = detail_file(
                 shot.input, shot.output, task.facs_map, task.options,
                 argv=list(task.argv) if task.argv is not None else None, library=_library(task),
+                extras=Extras(review=task.review),
             )
     except PikupikuError as exc:
         return ShotResult(shot.input, shot.output, FAILED, error=str(exc), seconds=time.perf_counter() - started,
@@ -239,7 +244,7 @@ def run_shot(task: Task, collect: Callable[[], contextlib.AbstractContextManager
         return ShotResult(shot.input, shot.output, FAILED, error=f"{exc.filename or shot.output}: {exc.strerror or exc}",
                           seconds=time.perf_counter() - started, warnings=tuple(messages))
     return ShotResult(shot.input, shot.output, DONE, frames=summary.frames, seconds=time.perf_counter() - started,
-                      warnings=tuple(messages))
+                      warnings=tuple(messages), review=summary.review)
 
 
 def run_shot_in_thread(task: Task) -> ShotResult:
