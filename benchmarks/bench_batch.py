@@ -8,7 +8,10 @@ temporary folder, detailed with the sample map and reference, four ways, one run
 * ``batch --jobs 1`` and ``batch --jobs 2``: one ``pikupiku-usd batch`` process;
 * ``dask``: ``pikupiku-usd batch --scheduler`` against a Dask ``LocalCluster`` of 2 worker
   processes (1 thread each, started with the worker preload before the clock starts; its
-  start-up time is printed separately).
+  start-up time is printed separately);
+* ``batch --jobs 2 --review``: the same batch writing its review page (``index.html``, a plot
+  and a thumbnail per shot); its time over ``batch --jobs 2``'s is printed (the goal: at most
+  1.5x), and its outputs must be the bytes of the batch without it.
 
 Every way starts from an empty output folder, with numba's cache already filled (as on any
 machine after its first run). Each way must write every shot (exit status 0); the local
@@ -16,7 +19,8 @@ ways' outputs must be byte-identical to the single-file ones (Dask shots record 
 paths, so their bytes differ by those; their weights are compared instead).
 
 Run: ``python benchmarks/bench_batch.py`` (several minutes: the single-file runs dominate),
-or ``--shots 40`` for a quicker look. The machine may be shared: the figures are one run.
+or ``--shots 40`` for a quicker look, or ``--review-only`` for the two ``--jobs 2`` batches
+with and without ``--review``. The machine may be shared: the figures are one run.
 """
 
 from __future__ import annotations
@@ -70,7 +74,10 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--shots", type=int, default=200, help="number of shots (default 200)")
     parser.add_argument("--no-dask", action="store_true", help="leave out the Dask LocalCluster")
+    parser.add_argument("--review-only", action="store_true", help="only batch --jobs 2 without and with --review")
     args = parser.parse_args()
+    if args.review_only:
+        return review_only(args.shots)
 
     with tempfile.TemporaryDirectory(prefix="bench-batch-") as tmp:
         root = Path(tmp)
@@ -80,6 +87,7 @@ def main() -> int:
         timed([SCRIPT, str(shots[0]), str(root / f"warm{shots[0].suffix}"), *common], root)
 
         rows: list[tuple[str, float]] = []
+        review_rows = review_cost(root, common)
         # output folders of one name length: the outputs record their paths, compared with those swapped
         (root / "out-single").mkdir()
         started = time.perf_counter()
@@ -127,6 +135,7 @@ def main() -> int:
                     if not np.array_equal(a.weights, b.weights):
                         sys.exit(f"dask/{rel}: weights differ from the single-file command's")
 
+    rows.extend(review_rows[1:])
     single = rows[0][1]
     jobs2 = rows[2][1]
     print(f"{args.shots} shots (half USD, half glTF copies of the samples), {os.cpu_count()} CPU cores, one run each")
@@ -141,6 +150,48 @@ def main() -> int:
         print()
         print(cluster_note)
     print("All outputs checked: the local batches' bytes equal the single-file runs'; Dask's weights do.")
+    print_review_cost(review_rows)
+    return 0
+
+
+def review_cost(root: Path, common: list[str]) -> list[tuple[str, float]]:
+    """``batch --jobs 2`` without and with ``--review`` (in that order), their outputs compared."""
+    rows = []
+    for name, extra in (("batch --jobs 2 (no review)", []), ("batch --jobs 2 --review", ["--review", "review"])):
+        folder = "out-reviewed" if extra else "out-noreview"  # one length: the outputs record their paths
+        seconds = timed([SCRIPT, "batch", "shots", "--out-dir", folder, "--jobs", "2", *extra, *common], root)
+        rows.append((name, seconds))
+    plain, reviewed = outputs(root / "out-noreview"), outputs(root / "out-reviewed")
+    if sorted(plain) != sorted(reviewed):
+        sys.exit(f"--review: wrote {len(reviewed)} outputs, expected {len(plain)}")
+    for rel, path in reviewed.items():
+        if path.read_bytes().replace(b"out-reviewed/", b"out-noreview/") != plain[rel].read_bytes():
+            sys.exit(f"out-reviewed/{rel}: bytes differ from the batch without --review")
+    if not (root / "review" / "index.html").is_file():
+        sys.exit("--review: no index.html written")
+    return rows
+
+
+def print_review_cost(rows: list[tuple[str, float]]) -> None:
+    (_, plain), (_, reviewed) = rows
+    print(f"--review: {reviewed:.1f} s against {plain:.1f} s without it: {reviewed / plain:.2f}x (goal: at most 1.5x)")
+
+
+def review_only(count: int) -> int:
+    with tempfile.TemporaryDirectory(prefix="bench-batch-") as tmp:
+        root = Path(tmp)
+        shots = make_shots(root, count)
+        common = ["--map", str(MAP), "-q"]
+        timed([SCRIPT, str(shots[0]), str(root / f"warm{shots[0].suffix}"), *common], root)
+        rows = review_cost(root, common)
+        files = list((root / "review").iterdir())
+        print(f"{count} shots (half USD, half glTF copies of the samples), {os.cpu_count()} CPU cores, one run each")
+        print()
+        for name, seconds in rows:
+            print(f"| {name:<36} | {seconds:8.1f} s | {count / seconds:8.2f} shots/s |")
+        print()
+        print(f"The page: {len(files)} files, {sum(p.stat().st_size for p in files) / 1e6:.1f} MB")
+        print_review_cost(rows)
     return 0
 
 
