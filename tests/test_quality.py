@@ -14,8 +14,10 @@ from pikupiku_usd.quality import (
     channel_quality,
     frozen_frames,
     hold_frames,
+    hold_runs,
     in_level_band,
     ks_distance,
+    periodicity,
     summarize,
     third_differences,
 )
@@ -213,7 +215,7 @@ def test_constant_curves_and_a_still_reference():
     assert q.hold_jerk_ratio is None  # 0 / 0
     assert q.realism_ks == 0.0 and q.realism_floor == 0.0
     assert q.trace_rms == 0.0 and q.trace_rms_over_range is None
-    assert all(v is None or math.isfinite(v) for v in _json(q).values())
+    assert all(v is None or math.isfinite(v) for k, v in _json(q).items() if k != "periodicity_runs")
 
 
 def test_one_frame():
@@ -267,7 +269,7 @@ def test_summary_means_medians_and_worst_with_its_channel():
     assert (start.mean, start.worst, start.worst_channel) == (pytest.approx(0.0225), 0.06, "c")
     assert s.text() == (
         "Holds: 20% of hold frames frozen (reference 6%); hold jerk 0.80x the reference's (median); "
-        "least alive: b (40% frozen)"
+        "least alive: b (40% frozen); loops: no moving hold of 60 frames or more"
     )
     d = json.loads(json.dumps(s.as_dict(), allow_nan=False))
     assert d["metrics"]["frozen_hold_fraction"]["worst_channel"] == "b"
@@ -278,7 +280,7 @@ def test_summary_text_without_a_comparable_reference():
     s = summarize([("x", _q(frozen_hold_fraction=0.5, hold_jerk_ratio=None, reference_frozen_fraction=None))])
     assert s.text() == (
         "Holds: 50% of hold frames frozen; hold jerk not comparable (too little reference at the hold levels); "
-        "least alive: x (50% frozen)"
+        "least alive: x (50% frozen); loops: no moving hold of 60 frames or more"
     )
 
 
@@ -286,3 +288,100 @@ def test_summary_of_nothing():
     s = summarize([])
     assert s.channels == 0 and s["trace_max"].mean is None
     assert s.text().startswith("Holds: no hold frames")
+
+
+# ---------------------------------------------------------------------------
+# periodicity
+
+
+def _periodicity_by_the_definition(detail: np.ndarray) -> float:
+    """The issue's definition, one lag at a time in plain Python."""
+    n = detail.size
+    t = np.arange(n, dtype=np.float64)
+    a, b = np.polyfit(t, detail, 1)
+    d = [float(x - (a * i + b)) for i, x in enumerate(detail)]
+    best = -math.inf
+    for lag in range(8, n // 2 + 1):
+        num = sum(d[i] * d[i + lag] for i in range(n - lag))
+        den = math.sqrt(sum(d[i] ** 2 for i in range(n - lag)) * sum(d[i + lag] ** 2 for i in range(n - lag)))
+        best = max(best, num / den if den > 0 else 0.0)
+    return best
+
+
+def test_periodicity_matches_the_definition_lag_by_lag():
+    rng = np.random.default_rng(4)
+    for n in (16, 17, 60, 123):
+        detail = np.cumsum(rng.normal(0.0, 0.01, n)) + 0.002 * np.arange(n)
+        assert periodicity(detail) == pytest.approx(_periodicity_by_the_definition(detail), abs=1e-12)
+
+
+def test_a_replayed_stretch_scores_near_1_and_noise_low():
+    rng = np.random.default_rng(7)
+    stretch = rng.normal(0.0, 0.01, 23)
+    replayed = np.tile(stretch, 8)[:180]  # the same 23 frames again and again
+    assert periodicity(replayed) > 0.95
+    half = rng.normal(0.0, 0.01, 90)
+    assert periodicity(np.concatenate([half, half])) > 0.95  # the longest lag, half the run, counts
+    assert periodicity(np.concatenate([half, half, [0.02]])) > 0.95
+    assert periodicity(rng.normal(0.0, 0.01, 300)) < 0.3
+
+
+def test_periodicity_ignores_the_line_and_is_undefined_when_nothing_moves():
+    rng = np.random.default_rng(1)
+    noise = rng.normal(0.0, 0.01, 120)
+    ramp = 0.3 * np.arange(120) / 119.0
+    assert periodicity(noise + ramp) == pytest.approx(periodicity(noise), abs=1e-9)
+    assert periodicity(ramp) is None and periodicity(np.zeros(100)) is None
+    assert periodicity(noise[:15]) is None  # half of 15 frames is below the shortest lag, 8
+    assert periodicity(noise[:16]) is not None
+
+
+def test_hold_runs_are_maximal_runs_of_hold_frames_of_60_or_more():
+    blocked = np.concatenate([np.full(70, 0.5), np.linspace(0.5, 0.9, 10), np.full(59, 0.9), np.linspace(0.9, 0.2, 10), np.full(80, 0.2)])
+    mask = hold_frames(blocked, FPS)
+    runs = hold_runs(blocked, FPS)
+    assert runs == [(1, 70), (149, 228)]  # the hold at 0.9 has 59 hold frames (80 .. 138): too short
+    for start, stop in runs:
+        assert mask[start:stop].all() and not mask[start - 1] and (stop == mask.size or not mask[stop])
+    assert hold_runs(blocked, FPS, min_frames=50) == [(1, 70), (80, 139), (149, 228)]
+    assert hold_runs(np.full(70, 0.03), FPS) == []  # still, but at the neutral face
+
+
+def test_channel_periodicity_mean_and_worst_over_its_runs():
+    rng = np.random.default_rng(3)
+    blocked = np.concatenate([np.full(100, 0.4), np.linspace(0.4, 0.8, 20), np.full(120, 0.8)])
+    stretch = rng.normal(0.0, 0.01, 19)
+    detail = rng.normal(0.0, 0.01, blocked.size)
+    detail[120:239] = np.tile(stretch, 7)[:119]  # the second hold loops
+    q = channel_quality(blocked, blocked + detail, [], fps=FPS)
+    first, second = q.periodicity_runs
+    assert (first.start, first.frames, second.start, second.frames) == (1, 99, 120, 119)
+    assert first.periodicity == pytest.approx(periodicity(detail[1:100]))
+    assert first.periodicity < 0.4 < 0.95 < second.periodicity
+    assert q.periodicity == pytest.approx((first.periodicity + second.periodicity) / 2)
+    assert q.periodicity_worst == second.periodicity
+    d = _json(q)
+    assert d["periodicity_runs"][1] == {"start": 120, "frames": 119, "periodicity": pytest.approx(second.periodicity)}
+    assert d["periodicity_worst"] == pytest.approx(second.periodicity)
+
+    s = summarize([("loop", q), ("calm", channel_quality(blocked, blocked + detail * 0.5 * (np.arange(blocked.size) < 120), [], fps=FPS))])
+    runs = s["periodicity"]
+    assert runs.count == 3  # over runs: two of "loop", one of "calm" (its second hold does not move)
+    assert runs.mean == pytest.approx((first.periodicity * 2 + second.periodicity) / 3)
+    assert (runs.worst, runs.worst_channel) == (second.periodicity, "loop")
+    assert s.text().endswith(f"; loops: mean {runs.mean:.2f}, worst {second.periodicity:.2f} (loop)")
+
+
+def test_a_channel_without_a_long_hold_has_no_periodicity():
+    rng = np.random.default_rng(5)
+    short = np.concatenate([np.full(50, 0.5), np.linspace(0.5, 0.1, 30), np.full(50, 0.6)])
+    q = channel_quality(short, short + rng.normal(0.0, 0.01, short.size), [], fps=FPS)
+    assert q.hold_frames > 0 and q.periodicity_runs == ()
+    assert q.periodicity is None and q.periodicity_worst is None
+    d = _json(q)
+    assert d["periodicity"] is None and d["periodicity_runs"] == []
+    still = np.full(100, 0.5)
+    q = channel_quality(still, still, [], fps=FPS)  # left as blocked: a run, but no detail to score
+    assert [(r.start, r.frames, r.periodicity) for r in q.periodicity_runs] == [(1, 98, None)]
+    assert q.periodicity is None
+    assert summarize([("still", q)])["periodicity"].count == 0

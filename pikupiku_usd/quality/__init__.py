@@ -16,6 +16,10 @@ Every metric is defined exactly in :class:`ChannelQuality`. The words used there
     ``|x[t] - x[t-1]|``, the frame-to-frame change of a curve; the step *of frame t*.
 *frozen*
     A frame whose step is below ``FROZEN_STEP`` (1e-4): it does not move at all.
+*hold run*
+    A maximal run of consecutive hold frames; runs of at least ``MIN_HOLD_RUN`` (60)
+    frames are measured for *periodicity*, the largest normalised autocorrelation of
+    their detail (lags ``MIN_LAG`` (8) .. half the run), near 1 when the output replays.
 *hold levels*, *level band*
     The blocked values on the hold frames; a reference value is in the level band when it
     is within ``LEVEL_BAND`` (0.1) of at least one hold level.
@@ -31,14 +35,18 @@ from ._measures import (
     HOLD_SLOPE,
     JERK_RUN,
     LEVEL_BAND,
+    MIN_HOLD_RUN,
+    MIN_LAG,
     MIN_REFERENCE_RUNS,
     frozen_frames,
     hold_frames,
+    hold_runs,
     in_level_band,
     ks_distance,
+    periodicity,
     third_differences,
 )
-from .channel import ChannelQuality, channel_quality
+from .channel import ChannelQuality, HoldRun, channel_quality
 from .summary import SUMMARIZED, MetricSummary, QualitySummary, summarize
 from .twins import TwinQuality, TwinsSummary, summarize_twins, twin_quality
 
@@ -48,9 +56,12 @@ __all__ = [
     "HOLD_SLOPE",
     "JERK_RUN",
     "LEVEL_BAND",
+    "MIN_HOLD_RUN",
+    "MIN_LAG",
     "MIN_REFERENCE_RUNS",
     "SUMMARIZED",
     "ChannelQuality",
+    "HoldRun",
     "MetricSummary",
     "QualitySummary",
     "TwinQuality",
@@ -58,8 +69,10 @@ __all__ = [
     "channel_quality",
     "frozen_frames",
     "hold_frames",
+    "hold_runs",
     "in_level_band",
     "ks_distance",
+    "periodicity",
     "summarize",
     "summarize_twins",
     "third_differences",

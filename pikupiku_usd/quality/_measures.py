@@ -1,4 +1,4 @@
-"""The building blocks of the quality metrics: hold frames, steps, frozen frames, jerk, level band, KS (private).
+"""The building blocks of the quality metrics: hold frames and runs, steps, frozen frames, jerk, periodicity, level band, KS (private).
 
 The words are defined in :mod:`pikupiku_usd.quality`.
 """
@@ -20,6 +20,12 @@ LEVEL_BAND = 0.1
 JERK_RUN = 4
 #: Fewer reference runs at the hold levels than this leave the hold jerk ratio undefined.
 MIN_REFERENCE_RUNS = 30
+#: A hold run of fewer frames than this has no periodicity.
+MIN_HOLD_RUN = 60
+#: The shortest lag of the periodicity, in frames; the longest is half the run.
+MIN_LAG = 8
+#: A run whose detail, less its least-squares line, stays within this of 0 does not move: no periodicity.
+FLAT_DETAIL = 1e-9
 
 
 # ---------------------------------------------------------------------------
@@ -39,6 +45,46 @@ def hold_frames(blocked: np.ndarray, fps: float) -> np.ndarray:
     still = slope < HOLD_SLOPE
     mask[1:-1] = still[:-1] & still[1:] & (b[1:-1] > HOLD_MIN_VALUE)
     return mask
+
+
+def hold_runs(blocked: np.ndarray, fps: float, min_frames: int = MIN_HOLD_RUN) -> list[tuple[int, int]]:
+    """The maximal runs of consecutive hold frames (:func:`hold_frames`) of at least ``min_frames``.
+
+    Each run as ``(start, stop)``: frames ``start .. stop - 1``, in frame order.
+    """
+    mask = hold_frames(blocked, fps)
+    edges = np.flatnonzero(np.diff(np.concatenate(([0], mask.astype(np.int8), [0]))))
+    return [(int(a), int(b)) for a, b in zip(edges[0::2], edges[1::2]) if b - a >= min_frames]
+
+
+def periodicity(detail: np.ndarray) -> float | None:
+    """How much a stretch of detail repeats itself: its largest normalised autocorrelation.
+
+    ``d`` is the detail less its least-squares line (over the frame index). For each lag
+    ``MIN_LAG <= k <= n // 2`` (n frames) the normalised autocorrelation over the overlap is
+    ``sum d[t] d[t+k] / sqrt(sum d[t]^2 * sum d[t+k]^2)``, the sums over ``0 <= t < n - k``;
+    a lag whose denominator is 0 scores 0. The result is the largest of them: near 1 when a
+    stretch is played again ``k`` frames later. None when ``n // 2 < MIN_LAG`` or when ``d``
+    stays within ``FLAT_DETAIL`` of 0 (nothing moves, so nothing can be said to repeat).
+    """
+    x = np.asarray(detail, dtype=np.float64)
+    n = x.size
+    if n // 2 < MIN_LAG:
+        return None
+    t = np.arange(n, dtype=np.float64)
+    slope, intercept = np.polyfit(t, x, 1)
+    d = x - (slope * t + intercept)
+    if np.max(np.abs(d)) <= FLAT_DETAIL:
+        return None
+    lags = np.arange(MIN_LAG, n // 2 + 1)
+    products = np.correlate(d, d, mode="full")[n - 1 + lags]
+    squares = np.concatenate(([0.0], np.cumsum(d * d)))
+    head = squares[n - lags]  # sum of d[t]^2 for t < n - k
+    tail = squares[n] - squares[lags]  # sum of d[t + k]^2 for t < n - k
+    denominator = np.sqrt(head * tail)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = np.where(denominator > 0, products / denominator, 0.0)
+    return float(np.max(r))
 
 
 def step_sizes(curve: np.ndarray) -> np.ndarray:

@@ -11,8 +11,11 @@ import numpy as np
 
 from ._measures import (
     FROZEN_STEP,
+    MIN_HOLD_RUN,
     MIN_REFERENCE_RUNS,
     fraction,
+    hold_runs,
+    periodicity,
     rms,
     step_sizes,
     frozen_frames,
@@ -89,6 +92,18 @@ class ChannelQuality:
         None below 2 reference steps.
     hold_steps, reference_steps : int
         Sizes of the two samples of ``realism_ks``.
+    periodicity_runs : tuple of HoldRun
+        Every hold run of at least ``MIN_HOLD_RUN`` (60) frames (a maximal run of
+        consecutive hold frames), in frame order, with the periodicity
+        (:func:`~pikupiku_usd.quality._measures.periodicity`) of the detail ``s - b`` over
+        its frames: the largest normalised autocorrelation of that detail less its
+        least-squares line, for lags 8 .. half the run; near 1 when a stretch of the
+        output plays again. A run whose detail does not move has None.
+    periodicity : float or None
+        The mean periodicity over the runs of ``periodicity_runs`` that have one; None
+        without such a run (no hold of 60 frames, or the detail does not move).
+    periodicity_worst : float or None
+        The largest of them; None likewise.
     """
 
     frames: int
@@ -114,10 +129,25 @@ class ChannelQuality:
     realism_floor: float | None
     hold_steps: int
     reference_steps: int
+    periodicity_runs: tuple[HoldRun, ...]
+    periodicity: float | None
+    periodicity_worst: float | None
 
-    def as_dict(self) -> dict[str, float | int | None]:
-        """The metrics by name, as JSON-safe ints, floats and None (no NaN or inf)."""
-        return {k: json_safe(v) for k, v in asdict(self).items()}
+    def as_dict(self) -> dict:
+        """The metrics by name, as JSON-safe ints, floats and None (no NaN or inf);
+        ``periodicity_runs`` as a list of ``{"start", "frames", "periodicity"}``."""
+        d = {k: json_safe(v) for k, v in asdict(self).items() if k != "periodicity_runs"}
+        d["periodicity_runs"] = [{k: json_safe(v) for k, v in asdict(run).items()} for run in self.periodicity_runs]
+        return d
+
+
+@dataclass(frozen=True)
+class HoldRun:
+    """One hold run of at least ``MIN_HOLD_RUN`` frames: frames ``start .. start + frames - 1``."""
+
+    start: int
+    frames: int
+    periodicity: float | None
 
 
 def json_safe(value):
@@ -198,6 +228,12 @@ def channel_quality(
     if hold_jerk is not None and reference_jerk and jerks_ref.size >= MIN_REFERENCE_RUNS:
         ratio = hold_jerk / reference_jerk
 
+    runs = tuple(
+        HoldRun(start, stop - start, periodicity(deviation[start:stop]))
+        for start, stop in hold_runs(b, fps, MIN_HOLD_RUN)
+    )
+    scores = [r.periodicity for r in runs if r.periodicity is not None]
+
     half = steps_ref.size // 2
     floor = ks_distance(steps_ref[:half], steps_ref[half:]) if half else None
 
@@ -236,4 +272,7 @@ def channel_quality(
         realism_floor=floor,
         hold_steps=int(hold_steps.size),
         reference_steps=int(steps_ref.size),
+        periodicity_runs=runs,
+        periodicity=float(np.mean(scores)) if scores else None,
+        periodicity_worst=max(scores) if scores else None,
     )

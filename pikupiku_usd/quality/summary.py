@@ -7,6 +7,7 @@ from typing import Sequence
 
 import numpy as np
 
+from ._measures import MIN_HOLD_RUN
 from .channel import ChannelQuality, json_safe
 
 # ---------------------------------------------------------------------------
@@ -15,7 +16,7 @@ from .channel import ChannelQuality, json_safe
 
 @dataclass(frozen=True)
 class MetricSummary:
-    """One metric over the channels where it is defined.
+    """One metric over the channels where it is defined (``periodicity``: over the hold runs).
 
     ``worst`` is the largest value (the smallest for the hold jerk ratio, where less
     motion than the reference is worse), ``worst_channel`` its channel (the first on a
@@ -43,6 +44,8 @@ SUMMARIZED = (
     "realism_ks",
     "realism_floor",
 )
+#: Summarized over the hold runs of every channel (``ChannelQuality.periodicity_runs``), not over channels.
+PER_RUN = "periodicity"
 #: Metrics whose worst value is the smallest.
 _LOWER_IS_WORSE = ("hold_jerk_ratio", "reference_coverage")
 
@@ -84,6 +87,12 @@ class QualitySummary:
         ref = self["reference_frozen_fraction"]
         ref_text = f" (reference {ref.mean:.0%})" if ref.mean is not None else ""
         jerk = self["hold_jerk_ratio"]
+        loops = self[PER_RUN]
+        loops_text = (
+            f"loops: mean {loops.mean:.2f}, worst {loops.worst:.2f} ({loops.worst_channel})"
+            if loops.count
+            else f"loops: no moving hold of {MIN_HOLD_RUN} frames or more"
+        )
         jerk_text = (
             f"hold jerk {jerk.median:.2f}x the reference's (median)"
             if jerk.median is not None
@@ -91,7 +100,7 @@ class QualitySummary:
         )
         return (
             f"Holds: {frozen.mean:.0%} of hold frames frozen{ref_text}; {jerk_text}; "
-            f"least alive: {frozen.worst_channel} ({frozen.worst:.0%} frozen)"
+            f"least alive: {frozen.worst_channel} ({frozen.worst:.0%} frozen); {loops_text}"
         )
 
 
@@ -100,10 +109,13 @@ def summarize(qualities: Sequence[tuple[str, ChannelQuality]]) -> QualitySummary
 
     Each metric of :data:`SUMMARIZED` gets the mean, the median and the worst over the
     channels where it is defined (a channel without hold frames does not count towards
-    the frozen fraction), with the worst channel's name.
+    the frozen fraction), with the worst channel's name. ``periodicity`` is taken over the
+    hold runs of all channels that have one (count: runs), its worst the largest, with the
+    channel of that run.
     """
     qualities = list(qualities)
     metrics = {
         name: _summary(name, [(ch, getattr(q, name)) for ch, q in qualities]) for name in SUMMARIZED
     }
+    metrics[PER_RUN] = _summary(PER_RUN, [(ch, run.periodicity) for ch, q in qualities for run in q.periodicity_runs])
     return QualitySummary(channels=len(qualities), metrics=metrics)
