@@ -45,7 +45,8 @@ class Untouched(NamedTuple):
 class ChannelResult:
     """One detailed channel: what went in, what came out, and with which options.
 
-    ``options`` are the effective options (defaults resolved for this curve), and
+    ``fps`` is the animation's frame rate as its file states it (or as given), not one
+    derived from ``times``. ``options`` are the effective options (defaults resolved for this curve), and
     ``range_scale`` the scale level match applied to the channel's reference (1: none).
     ``references`` are the channel's reference curves as loaded (before level match).
     ``twin`` names the channel it was coupled with (ALGORITHM.md rule 7), if any;
@@ -58,6 +59,7 @@ class ChannelResult:
     options: SamplerOptions
     strength: float
     times: np.ndarray
+    fps: float
     blocked: np.ndarray
     detailed: np.ndarray
     reference_frames: int
@@ -72,10 +74,6 @@ class ChannelResult:
     def change(self) -> float:
         """Mean absolute change from the blocked curve (used to rank plots)."""
         return float(np.mean(np.abs(self.detailed - self.blocked))) if self.blocked.size else 0.0
-
-    @property
-    def fps(self) -> float:
-        return float(1.0 / np.median(np.diff(self.times))) if self.times.size > 1 else 0.0
 
 
 @dataclass(frozen=True)

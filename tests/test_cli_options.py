@@ -98,8 +98,15 @@ def test_seed_reaches_each_channel_as_its_derived_seed(scene):
 
 def test_fps_resamples_the_animation(scene):
     channels, _ = report_of(scene, "--fps", "60")
-    assert channels["jawOpen"]["fps"] == pytest.approx(60.0)
+    # the rate given, exactly: 1 / the median step of 161 frame times would be 60.00000000000021
+    assert all(entry["fps"] == 60.0 for entry in channels.values())
     assert channels["jawOpen"]["frames"] == 161  # 0 .. 80 frames at 30 fps is 0 .. 160 at 60
+
+
+def test_the_report_gives_the_rate_the_file_states(scene):
+    channels, _ = report_of(scene)
+    # framesPerSecond 30 (81 frame times would say 30.000000000000007)
+    assert [entry["fps"] for entry in channels.values()] == [30.0] * len(channels)
 
 
 def test_reference_adds_to_the_maps_references(scene):

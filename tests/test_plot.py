@@ -14,7 +14,7 @@ def result(channel, amount, animation="/Faces/Happy/Anim"):
     detailed = blocked + amount * np.sin(7 * t)
     return ChannelResult(
         animation=animation, channel=channel, action_unit="AU12", options=SamplerOptions(window=15, alpha=0.9),
-        strength=1.0, times=t, blocked=blocked, detailed=detailed, reference_frames=1000,
+        strength=1.0, times=t, fps=30.0, blocked=blocked, detailed=detailed, reference_frames=1000,
     )
 
 

@@ -181,6 +181,7 @@ def detail_pass(
             options=ch.options.effective(ch.blocked.size),
             strength=strength,
             times=anim.times,
+            fps=anim.fps,
             blocked=ch.blocked,
             detailed=final,
             reference_frames=sum(len(r) for r in ch.references),

@@ -209,7 +209,7 @@ def write_preview(
     rendered = []
     for anim, detailed_anim, drawn, times, rate in jobs:
         frames = []
-        for _ in _frames(anim, detailed_anim, drawn, times, size, curves, frames):
+        for _ in _frames(anim, detailed_anim, drawn, times, rate, size, curves, frames):
             done += 1
             if progress is not None:
                 progress(done, total)
@@ -221,7 +221,7 @@ def write_preview(
     return targets
 
 
-def _frames(blocked, detailed, meshes, times, size, curves, out: list):
+def _frames(blocked, detailed, meshes, times, rate, size, curves, out: list):
     """Render every frame into ``out``, yielding after each."""
     channels = list(dict.fromkeys([*blocked.channels, *detailed.channels]))
     blocked_rows = weights_at(blocked, channels, times)
@@ -235,7 +235,6 @@ def _frames(blocked, detailed, meshes, times, size, curves, out: list):
         from .render import MeshFrames
 
         frames = MeshFrames(meshes, size)
-    rate = 1.0 / (times[1] - times[0]) if len(times) > 1 else blocked.fps
     last = len(times) - 1
     for i, t in enumerate(times):
         caption = f"{label}   frame {i}/{last}   {t:.2f} s   ({rate:g} fps)"
