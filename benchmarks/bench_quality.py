@@ -9,26 +9,31 @@ map's ``references:``:
   ``$PIKUPIKU_REFDATA/arkit_csv`` alone, the pool of those other takes, and the OpenFace CSVs of
   ``$PIKUPIKU_REFDATA/openface``;
 
-and prints three tables:
+and prints four tables:
 
-1. **Takes** (ALGORITHM.md versions 3 and rule 8): per reference, with the defaults (version 3
+1. **Takes** (docs/algorithm.md, version 3 and rule 8): per reference, with the defaults (version 3
    and the fallback to the built-in take), with ``fallback: none`` (version 3) and with the safety
    off (``couple: none``, ``coverage: detail``, ``max_trace: none``: version 2 but for the level
    match where a take's p1 > 0), the channels detailed from the take / from the built-in take /
    left as blocked, the trace error ``RMS(s - b) / max(range, 0.1)`` mean and worst over every
    channel considered (a channel left as blocked counts 0), the channels off by more than 0.3, the
-   frozen hold frames (mean over the detailed channels) and the twins' step correlation (mean over
-   the pairs both detailed, from one source or two; the reference's own beside it, where the pair
-   has one).
-2. **Modes**: paper mode, lively mode and a parametric baseline, the equivalent of Blender's
+   frozen hold frames (mean over the detailed channels; the reference's own beside it), the hold
+   jerk against the reference's (median over the channels), the periodicity of the hold runs
+   (:mod:`pikupiku_usd.quality`: mean and worst over every hold run of 60 frames or more, and how
+   many runs score above 0.7) and the twins' step correlation (mean over the pairs both detailed,
+   from one source or two; the reference's own beside it, where the pair has one).
+2. **Long holds**: the same columns, with the defaults, on a shot built here
+   (:func:`long_hold_shot`: 32 seconds, every channel holding 9 seconds at a low, a middle and a
+   high level in turn, two left/right twin pairs), where the sampler must reuse its material.
+3. **Modes**: paper mode, lively mode and a parametric baseline, the equivalent of Blender's
    F-Curve "Noise" modifier (the blocked curve plus fractal value noise, seeded per channel, scaled
    to lively mode's RMS deviation on the same channel), on the sample take and the OpenFace set,
    every channel detailed (coverage and the trace guard off, so the three cover the same channels).
-3. With ``--sweep``: lively mode over windows x alphas, and the noise's realism by its scale.
+4. With ``--sweep``: lively mode over windows x alphas, and the noise's realism by its scale.
 
 Every channel is measured with :mod:`pikupiku_usd.quality` against its references as loaded.
 Run: ``PIKUPIKU_REFDATA=../shared/refdata python benchmarks/bench_quality.py [--figure PATH] [--sweep]``
-(a minute or two). The output is deterministic (``k = 1`` or per-channel seeds, fixed noise seeds).
+(well under a minute once the sampler is compiled). The output is deterministic (``k = 1`` or per-channel seeds, fixed noise seeds).
 """
 
 from __future__ import annotations
@@ -49,7 +54,7 @@ sys.path.insert(0, str(REPO))
 from pikupiku_usd import formats  # noqa: E402
 from pikupiku_usd.errors import PikupikuWarning  # noqa: E402
 from pikupiku_usd.mapping import ReferenceSpec, load_map  # noqa: E402
-from pikupiku_usd.model import short_name  # noqa: E402
+from pikupiku_usd.model import BlendshapeAnimation, short_name  # noqa: E402
 from pikupiku_usd.pipeline import RunOptions, detail_animations  # noqa: E402
 from pikupiku_usd.pipeline.coverage import trace_error  # noqa: E402
 from pikupiku_usd.quality import ChannelQuality, channel_quality, summarize, summarize_twins  # noqa: E402
@@ -59,7 +64,7 @@ SAMPLE = REPO / "sample_assets" / "blocked_emotions.usda"
 MAP = REPO / "sample_assets" / "facs_map.yaml"
 SAMPLE_TAKE = "llf_alexdjulin_alex_rom_3.csv"
 
-#: Version 3: no fallback to the built-in take (ALGORITHM.md rule 8).
+#: Version 3: no fallback to the built-in take (docs/algorithm.md rule 8).
 VERSION_3 = {"fallback": "none"}
 #: Version 3's safety off: every channel detailed, each alone, never restored (so nothing to fall back for).
 SAFETY_OFF = {"couple": "none", "coverage": "detail", "max_trace": "none", "fallback": "none"}
@@ -67,6 +72,26 @@ SAFETY_OFF = {"couple": "none", "coverage": "detail", "max_trace": "none", "fall
 EVERY_CHANNEL = {"coverage": "detail", "max_trace": "none"}
 #: A channel whose trace error is above this is "off".
 OFF = 0.3
+#: A hold run whose periodicity is above this counts as a loop in the tables.
+LOOP = 0.7
+
+#: The long-hold shot: frame rate, frames at rest at each end, frames of each ramp, of each hold.
+LONG_FPS = 30.0
+LONG_REST = 15
+LONG_RAMP = 18
+LONG_HOLD = 270  # 9 s
+#: Its channels, each with the levels of its three holds in turn (low, middle, high in some order);
+#: a left/right pair is blocked alike, so the twins rule couples it.
+LONG_LEVELS = {
+    "mouthSmileLeft": (0.25, 0.55, 0.85),
+    "mouthSmileRight": (0.25, 0.55, 0.85),
+    "eyeSquintLeft": (0.85, 0.30, 0.55),
+    "eyeSquintRight": (0.85, 0.30, 0.55),
+    "browInnerUp": (0.55, 0.85, 0.20),
+    "jawOpen": (0.20, 0.50, 0.80),
+    "noseSneerLeft": (0.40, 0.15, 0.70),
+    "cheekSquintLeft": (0.30, 0.75, 0.50),
+}
 
 #: The noise baseline: lattice spacing of the first octave in frames, octaves, gain per octave.
 NOISE_SCALE = 10.0
@@ -103,6 +128,33 @@ def references() -> list[tuple[str, list[Path] | None]]:
     return found
 
 
+def sample_shot() -> list[BlendshapeAnimation]:
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", PikupikuWarning)  # readers' notes
+        return formats.read(SAMPLE)
+
+
+def long_hold_shot() -> list[BlendshapeAnimation]:
+    """One animation of ``LONG_LEVELS``' channels: rest, then for each level a smoothstep ramp of
+    ``LONG_RAMP`` frames to it and a hold of ``LONG_HOLD`` frames, then a ramp back to 0 and rest."""
+    pieces = []
+
+    def ramp(a: float, b: float) -> np.ndarray:
+        u = np.arange(1, LONG_RAMP + 1) / LONG_RAMP
+        return a + (b - a) * u * u * (3.0 - 2.0 * u)
+
+    for levels in LONG_LEVELS.values():
+        curve, last = [np.zeros(LONG_REST)], 0.0
+        for level in levels:
+            curve += [ramp(last, level), np.full(LONG_HOLD, level)]
+            last = level
+        curve += [ramp(last, 0.0), np.zeros(LONG_REST)]
+        pieces.append(np.concatenate(curve))
+    weights = np.stack(pieces, axis=1)
+    times = np.arange(weights.shape[0]) / LONG_FPS
+    return [BlendshapeAnimation("/Shots/LongHolds/holds", tuple(LONG_LEVELS), times, weights, LONG_FPS)]
+
+
 @dataclass(frozen=True)
 class Outcome:
     """One pipeline run on the sample: every channel considered, its output and its fate."""
@@ -117,13 +169,14 @@ class Outcome:
     fps: float
 
 
-def detail_sample(files: list[Path] | None, overrides: dict) -> Outcome:
+def detail_sample(files: list[Path] | None, overrides: dict, shot=sample_shot) -> Outcome:
+    """Detail ``shot()``'s animations (the sample's by default) with the sample map and ``files``."""
     facs_map = load_map(MAP)
     if files is not None:
         facs_map = replace(facs_map, references=tuple(ReferenceSpec(path=p) for p in files))
+    animations = shot()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", PikupikuWarning)  # readers' notes, barely covered channels
-        animations = formats.read(SAMPLE)
         done = detail_animations(animations, facs_map, RunOptions(sampler=overrides, allow_missing_reference=True))
     name = lambda animation, channel: f"{short_name(animation)}:{channel}"  # noqa: E731
     by_anim = {a.name: a for a in animations}
@@ -157,14 +210,26 @@ def _f(value: float | None, digits: int = 3) -> str:
 
 
 TAKES_HEADER = (
-    "| reference | version | channels from the take / built-in / left | trace mean / worst | off by > 0.3 | frozen holds "
-    "| twins (reference) |\n|---|---|---|---|---|---|---|"
+    "| reference | version | channels from the take / built-in / left | trace mean / worst | off by > 0.3 "
+    "| frozen holds (reference) | hold jerk (median) | loops mean / worst (runs > 0.7) "
+    "| twins (reference) |\n|---|---|---|---|---|---|---|---|---|"
 )
+
+
+def loops_text(qualities) -> str:
+    """Periodicity over every hold run of the channels: mean / worst (runs above LOOP of all)."""
+    loops = summarize(qualities)["periodicity"]
+    if not loops.count:
+        return "-"
+    scores = [r.periodicity for _, q in qualities for r in q.periodicity_runs if r.periodicity is not None]
+    return f"{_f(loops.mean, 2)} / {_f(loops.worst, 2)} ({sum(p > LOOP for p in scores)} of {loops.count})"
 
 
 def takes_row(label: str, version: str, outcome: Outcome) -> str:
     errors = [trace_error(outcome.blocked[n], outcome.final[n]) for n in outcome.names]
-    frozen = summarize(outcome.qualities)["frozen_hold_fraction"].mean
+    summary = summarize(outcome.qualities)
+    frozen = summary["frozen_hold_fraction"].mean
+    frozen_ref = summary["reference_frozen_fraction"].mean
     twins = summarize_twins([t.quality for t in outcome.twins])
     twin_text = "-" if twins.step_correlation is None else f"{twins.step_correlation:.2f} ({_f(twins.reference_correlation, 2)})"
     left = len(outcome.left)
@@ -174,7 +239,8 @@ def takes_row(label: str, version: str, outcome: Outcome) -> str:
     return (
         f"| {label} | {version} | {len(outcome.sources) - built_in} / {built_in} / {left}{f' ({reasons})' if reasons else ''} "
         f"| {_f(float(np.mean(errors)))} / {_f(float(np.max(errors)))} | {sum(e > OFF for e in errors)} "
-        f"| {_f(frozen)} | {twin_text} |"
+        f"| {_f(frozen)} ({_f(frozen_ref)}) | {_f(summary['hold_jerk_ratio'].median, 2)} | {loops_text(outcome.qualities)} "
+        f"| {twin_text} |"
     )
 
 
@@ -235,7 +301,8 @@ def reference_curves(files: list[Path] | None) -> dict:
 
 MODES_HEADER = (
     "| reference, mode | trace RMS / range | frozen hold frames | hold jerk / reference's (median) "
-    "| start jump | end jump | realism KS, median (floor) | level scale (worst) |\n|---|---|---|---|---|---|---|---|"
+    "| start jump | end jump | realism KS, median (floor) | level scale (worst) | loops mean / worst (runs > 0.7) "
+    "|\n|---|---|---|---|---|---|---|---|---|"
 )
 
 
@@ -248,7 +315,8 @@ def modes_row(label: str, qualities) -> str:
     return (
         f"| {label} ({len(qualities)} channels) | {mw('trace_rms_over_range')} | {mw('frozen_hold_fraction', 2)} "
         f"| {_f(s['hold_jerk_ratio'].median, 2)} | {mw('start_jump')} | {mw('end_jump')} "
-        f"| {_f(s['realism_ks'].median, 2)} ({_f(s['realism_floor'].median, 2)}) | {_f(s['range_scale'].worst, 2)} |"
+        f"| {_f(s['realism_ks'].median, 2)} ({_f(s['realism_floor'].median, 2)}) | {_f(s['range_scale'].worst, 2)} "
+        f"| {loops_text(qualities)} |"
     )
 
 
@@ -301,12 +369,20 @@ def main(argv: list[str] | None = None) -> int:
     print("\nTakes: every channel with reference data (32 with a Live Link Face take), detailed from the take or from the")
     print("built-in take (rule 8), or left as blocked; trace error RMS / max(range, 0.1), a channel left as blocked counting")
     print("0; frozen holds: mean over the detailed channels; twins: the detail's hold steps correlated, mean over the pairs")
-    print("both detailed (the reference's own in brackets, over the pairs detailed from one take)")
+    print("both detailed (the reference's own in brackets, over the pairs detailed from one take); hold jerk: against the")
+    print("reference's, median over the channels; loops: periodicity over every hold run of 60 frames or more")
     print(TAKES_HEADER)
     for label, files in takes:
         print(takes_row(label, "3 + fallback (default)", detail_sample(files, {})))
         print(takes_row(label, "3 (fallback none)", detail_sample(files, VERSION_3)))
         print(takes_row(label, "safety off", detail_sample(files, SAFETY_OFF)))
+
+    shot = long_hold_shot()[0]
+    print(f"\nLong holds: {len(shot.channels)} channels over {shot.frame_count / shot.fps:.0f} s, each holding "
+          f"{LONG_HOLD / LONG_FPS:.0f} s at three levels in turn (two twin pairs); the defaults; columns as above")
+    print(TAKES_HEADER)
+    for label, files in takes:
+        print(takes_row(label, "defaults", detail_sample(files, {}, shot=long_hold_shot)))
 
     print("\nModes: every channel detailed (coverage detail, max_trace none); mean / worst, hold jerk and realism the median")
     print(MODES_HEADER)
