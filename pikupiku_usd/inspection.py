@@ -26,7 +26,7 @@ def inspect_file(
     Animation files (by extension) give ``kind: "animation"`` with, per animation,
     its channels, frame count, frame rate and time range; with ``map_path`` each
     channel also gets its action unit, whether it would be detailed, the frames of
-    reference data it would draw on, whether those references cover it (ALGORITHM.md
+    reference data it would draw on, whether those references cover it (docs/algorithm.md
     rule 6: they move it, and the level match scales them at most 3x; the trace guard is
     only known after a run) and, where they do not, whether the built-in take will
     (rule 8): ``source`` is ``references``, ``built-in`` or None (left as blocked), and

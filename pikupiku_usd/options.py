@@ -16,10 +16,10 @@ import dataclasses
 from dataclasses import dataclass, field
 from typing import Any, Mapping
 
-#: Divisor of the default Gaussian width: ``sigma = window / 6.4`` (ALGORITHM.md).
+#: Divisor of the default Gaussian width: ``sigma = window / 6.4`` (docs/algorithm.md).
 SIGMA_DIVISOR = 6.4
 
-#: The sampler's modes: ``lively`` (ALGORITHM.md, "Lively mode") and the paper's four steps.
+#: The sampler's modes: ``lively`` (docs/algorithm.md, "Lively mode") and the paper's four steps.
 MODES = ("lively", "paper")
 #: ``range`` values: scale the reference up to the blocked curve, or use it as recorded.
 RANGES = ("match", "reference")
@@ -100,7 +100,7 @@ class SamplerOptions:
 
 @dataclass(frozen=True, kw_only=True)
 class ChannelPolicy:
-    """What the pipeline decides for one channel around the sampler's output (ALGORITHM.md rules 6-8)."""
+    """What the pipeline decides for one channel around the sampler's output (docs/algorithm.md rules 6-8)."""
 
     strength: float = _option(1.0, "blend of the result: 1 the detailed curve, 0 the blocked curve")
     coverage: str = _option("skip", "skip: leave a channel the references do not move (or need scaled > 3x) as blocked; detail: detail it anyway")

@@ -15,7 +15,7 @@ from .model import short_name
 from .options import ChannelPolicy, SamplerOptions
 from .quality import ChannelQuality, QualitySummary, TwinQuality, TwinsSummary
 
-#: Why ALGORITHM.md rule 6 left a channel exactly as blocked: its references do not move it,
+#: Why docs/algorithm.md rule 6 left a channel exactly as blocked: its references do not move it,
 #: they would have to be scaled too far, or the detail strayed from the blocking.
 STILL, SCALE, TRACE = "still", "scale", "trace"
 #: How the closing summary says each, and what to do about it.
@@ -25,7 +25,7 @@ LEFT_AS_BLOCKED = {
     TRACE: ("whose detail strayed too far from the blocking (max_trace)", "add a take with motion at their levels, or raise --max-trace"),
 }
 #: Where a detailed channel's reference curves came from: the run's references (the map's and
-#: --reference), or the built-in take for a channel they left as blocked (ALGORITHM.md rule 8).
+#: --reference), or the built-in take for a channel they left as blocked (docs/algorithm.md rule 8).
 REFERENCES, BUILT_IN = "references", "built-in"
 
 
@@ -49,7 +49,7 @@ class ChannelResult:
     derived from ``times``. ``options`` are the effective options (defaults resolved for this curve), and
     ``range_scale`` the scale level match applied to the channel's reference (1: none).
     ``references`` are the channel's reference curves as loaded (before level match).
-    ``twin`` names the channel it was coupled with (ALGORITHM.md rule 7), if any;
+    ``twin`` names the channel it was coupled with (docs/algorithm.md rule 7), if any;
     ``source`` says whose curves those are: :data:`REFERENCES` or :data:`BUILT_IN` (rule 8).
     """
 

@@ -219,7 +219,7 @@ def test_skip_existing_redoes_only_what_changed(capsys, farm):
     openface_csv(farm / "ref.csv", seed=3)
     code, _, err = run(capsys, *args)
     assert "4 done, 0 failed, 0 skipped" in err
-    # another built-in take (ALGORITHM.md rule 8; a new package): every shot is redone
+    # another built-in take (docs/algorithm.md rule 8; a new package): every shot is redone
     import gzip
 
     from pikupiku_usd.reference import builtin

@@ -1,4 +1,4 @@
-"""ALGORITHM.md rule 6 in the pipeline: coverage (still, scale) and the trace guard, named everywhere."""
+"""docs/algorithm.md rule 6 in the pipeline: coverage (still, scale) and the trace guard, named everywhere."""
 
 from __future__ import annotations
 

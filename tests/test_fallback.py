@@ -1,4 +1,4 @@
-"""ALGORITHM.md rule 8: what the references leave as blocked is detailed once more against the built-in take.
+"""docs/algorithm.md rule 8: what the references leave as blocked is detailed once more against the built-in take.
 
 The expected output is computed here from the rules' text with the exhaustive sampler
 (:func:`detail_brute_force`, :func:`detail_twins_brute_force`) on the curves read straight
@@ -63,7 +63,7 @@ channels:
   myShape: AU14
   tongueOut: {au: null}
 """
-#: rule 6's figures, as ALGORITHM.md states them
+#: rule 6's figures, as docs/algorithm.md states them
 STILL_SPREAD, MAX_SCALE, MIN_RANGE, MAX_TRACE = 0.02, 3.0, 0.1, 0.15
 
 

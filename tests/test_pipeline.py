@@ -47,7 +47,7 @@ def test_detail_file_details_mapped_channels_only(scene):
     assert np.abs(out[:, 1] - blocked[:, 1]).max() > 0.01
     np.testing.assert_array_equal(out[:, 2], blocked[:, 2])
     # the sampler copies reference values: every detailed frame is a reference value (/5, resampled on
-    # the same grid), brought to the blocked levels (ALGORITHM.md rule 5)
+    # the same grid), brought to the blocked levels (docs/algorithm.md rule 5)
     ref = np.loadtxt(tmp_path / "ref.csv", delimiter=",", skiprows=1)
     for col, au_col in ((0, 6), (1, 5)):
         raw = ref[:, au_col] / 5

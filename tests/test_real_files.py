@@ -7,8 +7,8 @@ What must hold, and why (nothing here is copied from the code's own output):
 - The output has the input's animations, channels and frame grid.
 - Channels the map does not detail keep the input's values (up to float32, the type both
   formats store weights in).
-- The sampler copies reference values and never makes new ones (ALGORITHM.md, "What the
-  result is not"), so every detailed frame equals a value of the channel's reference curves
+- The sampler copies reference values and never makes new ones (docs/algorithm.md, "What both
+  modes share": the choice), so every detailed frame equals a value of the channel's reference curves
   (those named after its AU, and those named after the channel itself), and lies within the
   range of the raw reference columns, read here with :mod:`csv`. It does NOT follow that
   every detailed channel differs from its blocked curve (a curve of reference values could
@@ -191,7 +191,7 @@ class Run:
 
     @property
     def left_as_blocked(self) -> dict[tuple[str, str], str]:
-        """(animation, channel) -> reason, for the channels ALGORITHM.md rule 6 left as blocked."""
+        """(animation, channel) -> reason, for the channels docs/algorithm.md rule 6 left as blocked."""
         return {(u["animation"], u["channel"]): u["reason"] for u in (self.report or {}).get("untouched", [])
                 if u["reason"] in ("still", "scale", "trace")}
 
@@ -247,7 +247,7 @@ def run_case(case: Case, refdata: Path, folder: Path, *, output: str | None = No
                tuple(sorted(p.name for p in (folder / "in").iterdir())), argv, report)
 
 
-#: Version 3's safety off (ALGORITHM.md rule 6): every mapped channel the animator moved is detailed.
+#: Version 3's safety off (docs/algorithm.md rule 6): every mapped channel the animator moved is detailed.
 UNGUARDED = ("--coverage", "detail", "--max-trace", "none")
 #: Version 3: no fallback to the built-in take (rule 8).
 VERSION_3 = ("--fallback", "none")
@@ -365,7 +365,7 @@ def test_cli_details_real_file(case, runs):
     warned = [line for line in lines if line.startswith("pikupiku-usd: warning: ")]
     assert len(summary) == 1 and len(holds) == 1 and len(twins) <= 1 and len(filled_lines) <= 1, run.stderr
     assert len(summary) + len(holds) + len(left_lines) + len(filled_lines) + len(twins) + len(notices) + len(warned) == len(lines), run.stderr
-    # ALGORITHM.md rule 8: every channel filled from the built-in take is named on its one line
+    # docs/algorithm.md rule 8: every channel filled from the built-in take is named on its one line
     built_in = [c["channel"] for c in run.report["channels"] if c["source"] == "built-in"]
     assert len(filled_lines) == bool(built_in)
     for channel in built_in:
@@ -416,7 +416,7 @@ def test_untouched_channels_keep_their_input_values(case, runs):
 
 @pytest.mark.parametrize("case", CASES, ids=ids)
 def test_no_detailed_channel_strays_from_its_blocking(case, runs):
-    # ALGORITHM.md rule 6: a detailed channel's trace error is at most max_trace (0.15)
+    # docs/algorithm.md rule 6: a detailed channel's trace error is at most max_trace (0.15)
     run = runs(case)
     for a, b in zip(run.read_input(), run.read_output()):
         for channel in run.detailed(a):

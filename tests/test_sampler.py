@@ -1,4 +1,4 @@
-"""Tests of pikupiku_usd.sampler: the contract of ALGORITHM.md, fast == brute force."""
+"""Tests of pikupiku_usd.sampler: the contract of docs/algorithm.md, fast == brute force."""
 
 from __future__ import annotations
 
@@ -51,7 +51,7 @@ sigmas = st.one_of(st.none(), st.floats(0.2, 12.0), st.sampled_from([0.01, 1e-20
 guards = st.one_of(st.none(), st.sampled_from([0, 1, 2, 5]), st.integers(0, 80))
 bands = st.one_of(st.none(), st.sampled_from([1e-9, 0.001, 0.05, 0.3]), st.floats(1e-6, 3.0))
 ranges = st.sampled_from([None, "match", "reference"])
-# Both modes, with every lively option (ALGORITHM.md, "Lively mode").
+# Both modes, with every lively option (docs/algorithm.md, "Lively mode").
 modes = st.one_of(
     st.fixed_dictionaries({"mode": st.just("paper"), "range": ranges}),
     st.fixed_dictionaries({"mode": st.just("lively"), "guard": guards, "band": bands, "range": ranges}),

@@ -1,4 +1,4 @@
-"""The sampler against ALGORITHM.md's formulas, worked by hand and written out here.
+"""The sampler against docs/algorithm.md's formulas, worked by hand and written out here.
 
 Nothing in this file uses the package's weighting code: the falloff, the distances,
 the percentile and both modes' steps are written again below from the text, so a

@@ -1,4 +1,4 @@
-"""Lively mode (ALGORITHM.md, "Lively mode"): its rules at their limits, both engines.
+"""Lively mode (docs/algorithm.md, "Lively mode"): its rules at their limits, both engines.
 
 The property tests that the compiled engine equals the exhaustive one in both modes
 are in test_sampler.py.

@@ -1,4 +1,4 @@
-"""Coupled twins (ALGORITHM.md rule 7): the compiled path equals the exhaustive twin, hand-worked steps, errors."""
+"""Coupled twins (docs/algorithm.md rule 7): the compiled path equals the exhaustive twin, hand-worked steps, errors."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Twins in the pipeline (ALGORITHM.md rule 7's conditions): which pairs are coupled, and the twin measure."""
+"""Twins in the pipeline (docs/algorithm.md rule 7's conditions): which pairs are coupled, and the twin measure."""
 
 from __future__ import annotations
 

@@ -4,7 +4,7 @@
 :func:`detail_animations` details the channels of animations in memory (:mod:`.channels`):
 one pass (:mod:`.detail_pass`) against the run's references, deciding which are detailed
 (:mod:`.coverage`) and which are coupled as twins (:mod:`.twins`), then the same pass against
-the built-in take for what the first left as blocked (ALGORITHM.md rule 8).
+the built-in take for what the first left as blocked (docs/algorithm.md rule 8).
 The format adapters, the map table, the reference readers and the sampler each do one step
 and know nothing of the others.
 """

@@ -1,7 +1,7 @@
 """Detail the mapped channels of animations: map -> a pass against the references -> a pass against the built-in take.
 
 No file I/O but the references. Each pass (:mod:`.detail_pass`) decides which channels
-are detailed (ALGORITHM.md rule 6, :mod:`.coverage`) and which are coupled as twins (rule
+are detailed (docs/algorithm.md rule 6, :mod:`.coverage`) and which are coupled as twins (rule
 7's conditions, :mod:`.twins`); what the first leaves as blocked, the second details
 against the built-in take alone (rule 8), and what that leaves stays as blocked. The
 sampler only samples.

@@ -1,4 +1,4 @@
-"""Which channels are detailed at all (ALGORITHM.md rule 6): coverage, and the trace guard.
+"""Which channels are detailed at all (docs/algorithm.md rule 6): coverage, and the trace guard.
 
 A channel is *uncovered*, and left exactly as blocked, when its pooled reference does not
 move (``p99 - p1 < STILL_SPREAD``: reason ``still``, checked first; its scale is then 1)

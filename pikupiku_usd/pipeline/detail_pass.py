@@ -1,6 +1,6 @@
 """One pass of the detail over channels with their reference curves: coverage -> twins -> sample -> blend -> trace guard.
 
-A run makes this pass once against its own references and, for what ALGORITHM.md rule 6
+A run makes this pass once against its own references and, for what docs/algorithm.md rule 6
 left as blocked, once more against the built-in take alone (rule 8, :mod:`.channels`): the
 same flow, the same rules (coverage and the trace guard, :mod:`.coverage`; twins under
 rule 7's conditions, :mod:`.twins`), only the curves differ. No file I/O; the sampler

@@ -59,7 +59,7 @@ def provenance(
 
     ``input``, ``map`` and each of ``references`` carry the file's path and content
     hash, ``built_in_take`` the built-in take's name, place in the package and content
-    hash (ALGORITHM.md rule 8 may draw on it); ``run`` the run-wide options (seed, fps,
+    hash (docs/algorithm.md rule 8 may draw on it); ``run`` the run-wide options (seed, fps,
     options given on the command line); ``channels`` every detailed channel's effective
     options, range scale and source (``references`` or ``built-in``), keyed
     ``"ANIMATION CHANNEL"``; ``left_as_blocked`` every channel rule 6 left as blocked (and

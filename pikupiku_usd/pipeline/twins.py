@@ -1,4 +1,4 @@
-"""Which detailed channels are twins, coupled by the sampler (ALGORITHM.md rule 7's conditions).
+"""Which detailed channels are twins, coupled by the sampler (docs/algorithm.md rule 7's conditions).
 
 Two channels of one animation are twins when their names, normalised as the map's
 ``match: normalized`` does (:func:`pikupiku_usd.mapping.normalize_name`), differ only by

@@ -1,4 +1,4 @@
-"""How the face moves as one face: the twin measure of a left/right pair (ALGORITHM.md rule 7).
+"""How the face moves as one face: the twin measure of a left/right pair (docs/algorithm.md rule 7).
 
 For a pair of twins (``mouthSmileLeft`` / ``mouthSmileRight``) detailed from the same
 recording segments, :func:`twin_quality` correlates the detail's frame-to-frame steps

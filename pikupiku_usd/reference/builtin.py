@@ -1,4 +1,4 @@
-"""The built-in take: the reference a run falls back to where its own leave a channel (ALGORITHM.md rule 8).
+"""The built-in take: the reference a run falls back to where its own leave a channel (docs/algorithm.md rule 8).
 
 It is the sample's Live Link Face range-of-motion take, ``llf_alexdjulin_alex_rom_3.csv``
 (Alexandre Donciu-Julin, MIT; 4,030 rows, 134 s, 44 of the 52 ARKit shapes moving), shipped

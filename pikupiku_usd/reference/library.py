@@ -24,7 +24,7 @@ class Segment(NamedTuple):
 
     ``source`` is ``(file, segment)``: the file's place in the run's references and the
     segment's place among that curve's segments. Twins whose curves have the same
-    sources in the same order, with equal lengths, share patch positions (ALGORITHM.md
+    sources in the same order, with equal lengths, share patch positions (docs/algorithm.md
     rule 7).
     """
 

@@ -1,7 +1,7 @@
 """The non-parametric sampler: re-synthesise a blocked curve from reference motion.
 
 A pure function of curves and options (no paths, no printing), implementing
-``ALGORITHM.md`` (the paper's section 3, lively mode and its version 3 rules 5 and 7):
+``docs/algorithm.md`` (the paper's section 3, lively mode and its version 3 rules 5 and 7):
 every run of ``window`` consecutive reference frames is a patch, and each frame of the
 output is copied from the patch nearest (Gaussian-weighted L1, ``alpha`` on the
 synthesized left part, ``1 - alpha`` on the blocked right part) to the window around it.

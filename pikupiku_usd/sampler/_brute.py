@@ -1,4 +1,4 @@
-"""The sampler's exhaustive twin: ALGORITHM.md followed literally in NumPy (private).
+"""The sampler's exhaustive twin: docs/algorithm.md followed literally in NumPy (private).
 
 Every choice computes the distance to every patch, term by term over ``j`` in
 ascending order (``d += w[j] * abs(P[j] - W[j])``, over the positions the window

@@ -193,7 +193,7 @@ def _twin_entry_point(run: Callable, name: str, summary: str) -> Callable[..., t
 detail = _entry_point(
     _engine.run,
     "detail",
-    """Detail one channel: the sampler of ALGORITHM.md, with a fast exact search.
+    """Detail one channel: the sampler of docs/algorithm.md, with a fast exact search.
 
     Returns the same frames as :func:`detail_brute_force` (bit for bit): the search
     prunes patches only on safe lower bounds of their distance.
@@ -215,7 +215,7 @@ detail_brute_force = _entry_point(
 detail_twins = _twin_entry_point(
     _engine.run_twins,
     "detail_twins",
-    """Detail two twins coupled where their blocking agrees (ALGORITHM.md rule 7), with the fast exact search.
+    """Detail two twins coupled where their blocking agrees (docs/algorithm.md rule 7), with the fast exact search.
 
     At a joint step one patch position is chosen for both by ``dA + dB`` (each
     twin's lively distance summed on its own, then added), and each copies its own

@@ -83,7 +83,7 @@ def _scratch(env: Index) -> np.ndarray:
 
 @njit(cache=True, nogil=True)
 def paper(ref, valid, blocked, terms, env, rule, draws, k, scratch):
-    """The paper's four steps (ALGORITHM.md) over one channel (``ref`` one row); returns ``s``.
+    """The paper's four steps (docs/algorithm.md) over one channel (``ref`` one row); returns ``s``.
 
     Terms kinds: 0 the start, 1 a scan frame, 2 the finish. ``draws[i]`` is the rank
     (0-based, < min(k, number of patches)) picked at the i-th choice, in the order
@@ -167,7 +167,7 @@ def _count_guarded(ref, centres, listed, banded, out, c0, c1, t, since, recent, 
 
 @njit(cache=True, nogil=True)
 def _step(ref, valid, blocked, terms, env, centres, guard, band, k, rng, draw, scratch, out, best_d, best_i, t, c0, c1):
-    # One lively step (ALGORITHM.md "Lively mode", rule 7) of the channels c0 .. c1-1
+    # One lively step (docs/algorithm.md "Lively mode", rule 7) of the channels c0 .. c1-1
     # searched together: one channel alone, or a joint step of twins.
     n = terms.weights.shape[1]
     h = (n - 1) // 2
@@ -249,7 +249,7 @@ def _step(ref, valid, blocked, terms, env, centres, guard, band, k, rng, draw, s
 
 @njit(cache=True, nogil=True)
 def lively(ref, valid, blocked, terms, env, centres, guard, band, k, rng, draw, scratch, out):
-    """Lively mode's steps (ALGORITHM.md, "Lively mode") over one channel (one row); fills ``out``.
+    """Lively mode's steps (docs/algorithm.md, "Lively mode") over one channel (one row); fills ``out``.
 
     Terms kinds are the rows of :func:`pikupiku_usd.sampler._plan.lively_step_weights`.
     ``band`` is inf when off, ``guard`` 0 when off. With ``draw`` (k > 1), each step
@@ -263,7 +263,7 @@ def lively(ref, valid, blocked, terms, env, centres, guard, band, k, rng, draw, 
 
 @njit(cache=True, nogil=True)
 def twins(ref, valid, blocked, joint, terms, env, centres, guard, band, k, rng_a, rng_b, draw, scratch, out):
-    """Two coupled twins (ALGORITHM.md rule 7; rows 0 = A and 1 = B); fills ``out``.
+    """Two coupled twins (docs/algorithm.md rule 7; rows 0 = A and 1 = B); fills ``out``.
 
     At a ``joint`` step both rows are searched together (A's generator draws); otherwise
     A's step and then B's, each alone with its own generator.

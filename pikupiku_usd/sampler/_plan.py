@@ -230,7 +230,7 @@ def plan(blocked, references, *, window, alpha, sigma, k, mode, guard, range, ba
 
 @dataclass(frozen=True)
 class TwinPlan:
-    """Two validated channels coupled as twins (ALGORITHM.md rule 7): ``a`` the left, ``b`` the other.
+    """Two validated channels coupled as twins (docs/algorithm.md rule 7): ``a`` the left, ``b`` the other.
 
     Both are lively plans of the same length whose references have the same lengths in
     the same order, so a patch position means one moment of one recording for both.
@@ -264,7 +264,7 @@ def plan_twins(blocked_a, blocked_b, references_a, references_b, *, couple_toler
     mode = options.get("mode")
     if mode == "paper":
         raise SamplerError(
-            f"{place}: twins are coupled in lively mode only (ALGORITHM.md rule 7); mode='paper' details each "
+            f"{place}: twins are coupled in lively mode only (docs/algorithm.md rule 7); mode='paper' details each "
             "channel alone: use detail() for each, or mode='lively'"
         )
     if not _is_real(couple_tolerance) or not _is_finite(couple_tolerance) or couple_tolerance < 0:
@@ -288,7 +288,7 @@ def plan_twins(blocked_a, blocked_b, references_a, references_b, *, couple_toler
 
 
 def joint_steps(blocked_a: np.ndarray, blocked_b: np.ndarray, window: int, tolerance: float) -> np.ndarray:
-    """Boolean mask of the twins' joint steps (ALGORITHM.md rule 7).
+    """Boolean mask of the twins' joint steps (docs/algorithm.md rule 7).
 
     Step ``t`` is joint when ``|bA[u] - bB[u]| <= tolerance`` for every existing
     right-part frame ``u = t .. min(T-1, t+h)``, ``h = (window - 1) // 2``.

@@ -6,7 +6,7 @@ per choice, are in :mod:`pikupiku_usd.sampler._kernel`. The references are
 concatenated into one array per channel, ``ref[c]``; patch ``q`` of channel ``c`` is
 ``ref[c, q : q + N]`` and ``valid[q]`` says it does not cross into the next
 reference, so index order is the contract's ``(r, p)`` order. One channel is searched
-alone (``ref`` has one row, or a search names one row); coupled twins (ALGORITHM.md
+alone (``ref`` has one row, or a search names one row); coupled twins (docs/algorithm.md
 rule 7) have two rows with the same positions, and a joint step searches both: its
 distance is each channel's distance summed on its own, then added in channel order
 (A's plus B's). Lively mode's rules leave some patches out of a step

@@ -1,4 +1,4 @@
-"""Level match (ALGORITHM.md, version 3, rule 5): bring a channel's reference to the blocked levels.
+"""Level match (docs/algorithm.md, version 3, rule 5): bring a channel's reference to the blocked levels.
 
 Per channel, before patches are made, over all the channel's reference values pooled
 (every curve, the short ones too; numpy's default linear percentile): ``lo_r = p1``,
