@@ -23,8 +23,9 @@ and prints four tables:
    many runs score above 0.7) and the twins' step correlation (mean over the pairs both detailed,
    from one source or two; the reference's own beside it, where the pair has one).
 2. **Long holds**: the same columns, with the defaults, on a shot built here
-   (:func:`long_hold_shot`: 32 seconds, every channel holding 9 seconds at a low, a middle and a
-   high level in turn, two left/right twin pairs), where the sampler must reuse its material.
+   (:func:`long_hold_shot`: 30 seconds, every channel holding 9 seconds at a low, a middle and a
+   high level in turn, two left/right twin pairs), where the sampler must reuse its material;
+   then each reference's own periodicity (:func:`own_loops`), for comparison.
 3. **Modes**: paper mode, lively mode and a parametric baseline, the equivalent of Blender's
    F-Curve "Noise" modifier (the blocked curve plus fractal value noise, seeded per channel, scaled
    to lively mode's RMS deviation on the same channel), on the sample take and the OpenFace set,
@@ -57,7 +58,7 @@ from pikupiku_usd.mapping import ReferenceSpec, load_map  # noqa: E402
 from pikupiku_usd.model import BlendshapeAnimation, short_name  # noqa: E402
 from pikupiku_usd.pipeline import RunOptions, detail_animations  # noqa: E402
 from pikupiku_usd.pipeline.coverage import trace_error  # noqa: E402
-from pikupiku_usd.quality import ChannelQuality, channel_quality, summarize, summarize_twins  # noqa: E402
+from pikupiku_usd.quality import ChannelQuality, channel_quality, periodicity, summarize, summarize_twins  # noqa: E402
 from pikupiku_usd.results import LEFT_AS_BLOCKED  # noqa: E402
 
 SAMPLE = REPO / "sample_assets" / "blocked_emotions.usda"
@@ -74,6 +75,8 @@ EVERY_CHANNEL = {"coverage": "detail", "max_trace": "none"}
 OFF = 0.3
 #: A hold run whose periodicity is above this counts as a loop in the tables.
 LOOP = 0.7
+#: The references' own periodicity is taken over consecutive windows of this many frames.
+OWN_WINDOW = 90
 
 #: The long-hold shot: frame rate, frames at rest at each end, frames of each ramp, of each hold.
 LONG_FPS = 30.0
@@ -244,6 +247,19 @@ def takes_row(label: str, version: str, outcome: Outcome) -> str:
     )
 
 
+def own_loops(files: list[Path] | None) -> str:
+    """The periodicity of the reference itself: every curve the sample's channels draw on (each once),
+    cut into consecutive windows of OWN_WINDOW frames from its first; mean / worst over the windows."""
+    curves = {id(c): c for refs in reference_curves(files).values() for c in refs}
+    scores = [
+        p for c in curves.values() for start in range(0, c.size - OWN_WINDOW + 1, OWN_WINDOW)
+        if (p := periodicity(c[start : start + OWN_WINDOW])) is not None
+    ]
+    if not scores:
+        return "-"
+    return f"{np.mean(scores):.2f} / {max(scores):.2f} ({sum(p > LOOP for p in scores)} of {len(scores)} windows)"
+
+
 # ---------------------------------------------------------------------------
 # Table 2: the modes, and the noise baseline
 
@@ -383,6 +399,10 @@ def main(argv: list[str] | None = None) -> int:
     print(TAKES_HEADER)
     for label, files in takes:
         print(takes_row(label, "defaults", detail_sample(files, {}, shot=long_hold_shot)))
+    print(f"\nThe references' own loops: periodicity of {OWN_WINDOW}-frame windows of the curves the sample's channels "
+          "draw on, mean / worst (windows > 0.7)")
+    for label, files in takes:
+        print(f"  {label}: {own_loops(files)}")
 
     print("\nModes: every channel detailed (coverage detail, max_trace none); mean / worst, hold jerk and realism the median")
     print(MODES_HEADER)
