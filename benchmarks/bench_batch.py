@@ -75,9 +75,10 @@ def main() -> int:
     parser.add_argument("--shots", type=int, default=200, help="number of shots (default 200)")
     parser.add_argument("--no-dask", action="store_true", help="leave out the Dask LocalCluster")
     parser.add_argument("--review-only", action="store_true", help="only batch --jobs 2 without and with --review")
+    parser.add_argument("--repeat", type=int, default=1, help="--review-only: each way this many times, in turns (best kept)")
     args = parser.parse_args()
     if args.review_only:
-        return review_only(args.shots)
+        return review_only(args.shots, args.repeat)
 
     with tempfile.TemporaryDirectory(prefix="bench-batch-") as tmp:
         root = Path(tmp)
@@ -154,13 +155,17 @@ def main() -> int:
     return 0
 
 
-def review_cost(root: Path, common: list[str]) -> list[tuple[str, float]]:
-    """``batch --jobs 2`` without and with ``--review`` (in that order), their outputs compared."""
-    rows = []
-    for name, extra in (("batch --jobs 2 (no review)", []), ("batch --jobs 2 --review", ["--review", "review"])):
-        folder = "out-reviewed" if extra else "out-noreview"  # one length: the outputs record their paths
-        seconds = timed([SCRIPT, "batch", "shots", "--out-dir", folder, "--jobs", "2", *extra, *common], root)
-        rows.append((name, seconds))
+def review_cost(root: Path, common: list[str], repeat: int = 1) -> list[tuple[str, float]]:
+    """``batch --jobs 2`` without and with ``--review``, in turns, the best of ``repeat`` each; outputs compared."""
+    best: dict[str, float] = {}
+    ways = (("batch --jobs 2 (no review)", []), ("batch --jobs 2 --review", ["--review", "review"]))
+    for _ in range(repeat):
+        for name, extra in ways:
+            folder = "out-reviewed" if extra else "out-noreview"  # one length: the outputs record their paths
+            shutil.rmtree(root / folder, ignore_errors=True)
+            seconds = timed([SCRIPT, "batch", "shots", "--out-dir", folder, "--jobs", "2", *extra, *common], root)
+            best[name] = min(best.get(name, seconds), seconds)
+    rows = [(name, best[name]) for name, _ in ways]
     plain, reviewed = outputs(root / "out-noreview"), outputs(root / "out-reviewed")
     if sorted(plain) != sorted(reviewed):
         sys.exit(f"--review: wrote {len(reviewed)} outputs, expected {len(plain)}")
@@ -177,20 +182,45 @@ def print_review_cost(rows: list[tuple[str, float]]) -> None:
     print(f"--review: {reviewed:.1f} s against {plain:.1f} s without it: {reviewed / plain:.2f}x (goal: at most 1.5x)")
 
 
-def review_only(count: int) -> int:
+def row_cost() -> tuple[float, float]:
+    """In this process: the sample USD shot's time and its review row's (the SVG plot and thumbnail), best of 5."""
+    import warnings
+
+    from pikupiku_usd.mapping import load_map
+    from pikupiku_usd.pipeline import Extras, Review, detail_file
+    from pikupiku_usd.review import shot_review
+
+    facs_map = load_map(MAP)
+    with tempfile.TemporaryDirectory(prefix="bench-row-") as tmp, warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        shot, row = [], []
+        for _ in range(5):
+            started = time.perf_counter()
+            summary = detail_file(SAMPLES[0], Path(tmp) / "out.usda", facs_map, extras=Extras(review=Review()))
+            shot.append(time.perf_counter() - started)
+            started = time.perf_counter()
+            shot_review(summary)
+            row.append(time.perf_counter() - started)
+    return min(shot), min(row)
+
+
+def review_only(count: int, repeat: int) -> int:
     with tempfile.TemporaryDirectory(prefix="bench-batch-") as tmp:
         root = Path(tmp)
         shots = make_shots(root, count)
         common = ["--map", str(MAP), "-q"]
         timed([SCRIPT, str(shots[0]), str(root / f"warm{shots[0].suffix}"), *common], root)
-        rows = review_cost(root, common)
+        rows = review_cost(root, common, repeat)
         files = list((root / "review").iterdir())
-        print(f"{count} shots (half USD, half glTF copies of the samples), {os.cpu_count()} CPU cores, one run each")
+        shot, row = row_cost()
+        print(f"{count} shots (half USD, half glTF copies of the samples), {os.cpu_count()} CPU cores, "
+              f"the two ways in turns, best of {repeat} each")
         print()
         for name, seconds in rows:
             print(f"| {name:<36} | {seconds:8.1f} s | {count / seconds:8.2f} shots/s |")
         print()
         print(f"The page: {len(files)} files, {sum(p.stat().st_size for p in files) / 1e6:.1f} MB")
+        print(f"In one process: the sample USD shot {shot:.3f} s (its row included), its row {row * 1000:.1f} ms")
         print_review_cost(rows)
     return 0
 

@@ -35,7 +35,7 @@ def main() -> int:
         subprocess.run(argv, cwd=root, check=True)
         with sync_playwright() as playwright:
             browser = playwright.chromium.launch(executable_path=CHROMIUM, args=["--no-sandbox"])
-            page = browser.new_page(viewport={"width": 1320, "height": 300})
+            page = browser.new_page(viewport={"width": 1440, "height": 300})
             page.goto((root / "out" / "review" / "index.html").as_uri())
             page.wait_for_load_state("load")
             page.screenshot(path=str(root / "page.png"), full_page=True)

@@ -355,11 +355,13 @@ def test_the_batch_s_page_on_a_full_disk_is_one_line(capsys, tmp_path, monkeypat
 def test_the_single_file_command_writes_the_page_with_its_output(capsys, tmp_path, monkeypatch):
     make_farm(tmp_path)
     monkeypatch.chdir(tmp_path)
-    code, _, err = run(capsys, "shots/a.usda", "o.usda", "--map", "map.yaml", "-q", "--review", "r/page")
+    code, _, err = run(capsys, "shots/a.usda", "o.usda", "--map", "map.yaml", "-q", "--review", "r/page", "--review-previews")
     assert code == 0, err
-    assert sorted(p.name for p in (tmp_path / "r" / "page").iterdir()) == ["001-plot.svg", "001-thumb.svg", "index.html"]
+    files = sorted(p.name for p in (tmp_path / "r" / "page").iterdir())
+    assert files == ["001-plot.svg", "001-preview.gif", "001-thumb.svg", "index.html"]
+    assert (tmp_path / "r" / "page" / "001-preview.gif").read_bytes()[:6] == b"GIF89a"  # the curves: this shot drives no mesh
     text = (tmp_path / "r" / "page" / "index.html").read_text()
-    assert text.count('<tr class="done"') == 1 and "shots/a.usda" in text
+    assert text.count('<tr class="done"') == 1 and "shots/a.usda" in text and 'src="001-preview.gif"' in text
     # a failing run writes nothing, the review folder included
     code, _, err = run(capsys, "shots/broken.usda", "o2.usda", "--map", "map.yaml", "-q", "--review", "r2/page")
     assert code == 1 and len(err.strip().splitlines()) == 1
