@@ -390,3 +390,23 @@ def test_the_same_batch_gives_the_same_page(capsys, tmp_path, monkeypatch):
         assert code == 0, err
         pages.append(listing(tmp_path / name))
     assert pages[0] == pages[1] and len(pages[0]) == 5
+
+
+def test_dask_workers_make_the_rows_and_the_batch_writes_the_page(tmp_path, monkeypatch):
+    distributed = pytest.importorskip("distributed", reason="the dask extra is not installed: pip install -e '.[dask]'")
+    from pikupiku_usd.mapping import load_map
+    from pikupiku_usd.pipeline import Review, RunOptions, detail_batch
+
+    make_farm(tmp_path)
+    monkeypatch.chdir(tmp_path)
+    with distributed.LocalCluster(
+        n_workers=1, threads_per_worker=2, processes=False, protocol="tcp", host="127.0.0.1", dashboard_address=None
+    ) as cluster:
+        summary = detail_batch(["shots"], "out", load_map("map.yaml"), RunOptions(), scheduler=cluster.scheduler_address,
+                               review=Review(folder=Path("review")))
+    rows = [r.review for r in summary.results]
+    assert [r is not None for r in rows] == [True, True, False, True]  # the broken shot has none: its error line instead
+    assert all(r.plot is not None and r.figures["trace_mean"] is not None for r in rows if r is not None)
+    text = (tmp_path / "review" / "index.html").read_text()
+    assert text.count("<tr ") == 4 and text.count('class="error"') == 1
+    assert html.escape(str((tmp_path / "shots" / HOSTILE).absolute())) in text  # Dask shots have absolute paths
