@@ -254,7 +254,19 @@ def test_cli_preview(detailed_glb, tmp_path, capsys):
     assert main([*args[:4], "--size", "big"]) == 2
 
 
+#: A fresh render may differ from the committed README picture by floating-point accidents of the
+#: machine (edge pixels of the shading): at most this share of pixels off by more than PICTURE_LEVELS.
+PICTURE_SHARE = 0.01
+PICTURE_LEVELS = 24
+
+
+def _share_of_pixels_off(a: np.ndarray, b: np.ndarray) -> float:
+    assert a.shape == b.shape, f"{a.shape} against {b.shape}"
+    return float(np.mean(np.abs(a.astype(np.int16) - b.astype(np.int16)).max(axis=-1) > PICTURE_LEVELS))
+
+
 def test_readme_picture_is_frame_112_of_the_sample_preview(tmp_path):
+    """The README's picture is what the tool makes today (within the machine's rounding, not bit for bit)."""
     detailed = tmp_path / "detailed_emotions.usda"
     assert main([str(SAMPLES / "blocked_emotions.usda"), str(detailed), "--map", str(SAMPLES / "facs_map.yaml"), "--quiet"]) == 0
     out = tmp_path / "preview.gif"
@@ -262,8 +274,13 @@ def test_readme_picture_is_frame_112_of_the_sample_preview(tmp_path):
     with Image.open(out) as gif:
         gif.seek(112)
         frame = np.asarray(gif.convert("RGB"))
+        gif.seek(20)
+        other = np.asarray(gif.convert("RGB"))
     with Image.open(SAMPLES / "preview_frame.png") as png:
-        assert np.array_equal(np.asarray(png.convert("RGB")), frame)
+        picture = np.asarray(png.convert("RGB"))
+    assert _share_of_pixels_off(picture, frame) <= PICTURE_SHARE, \
+        "sample_assets/preview_frame.png is stale: remake it (sample_assets/README.md says how)"
+    assert _share_of_pixels_off(picture, other) > PICTURE_SHARE  # the check tells frames apart
 
 
 def test_a_preview_too_long_to_hold_is_refused_before_rendering(tmp_path):

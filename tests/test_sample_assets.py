@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import hashlib
 import importlib.util
+import json
 import re
 import sys
 from pathlib import Path
@@ -122,14 +123,147 @@ def read_accessor(gltf: pygltflib.GLTF2, index: int) -> np.ndarray:
 # --- reproducibility -------------------------------------------------------------------------
 
 
-def test_generator_reproduces_the_committed_files_byte_for_byte(tmp_path):
+# What the generator rounds to a grid (sample_assets/make_assets.py): positions and offsets to 1e-4,
+# normals to 1e-3 and then re-normalised. A value that sits on a rounding edge can land on either side
+# on another CPU or NumPy build (trimesh's normals are sums whose last bits vary), so these compare
+# within one step of their grid; everything else (paths, names, topology, keys, weights) exactly.
+POSITION_TOLERANCE = 1e-4 * 1.01
+NORMAL_TOLERANCE = 1e-3 * 1.01
+USD_TOLERANCES = {"points": POSITION_TOLERANCE, "extent": POSITION_TOLERANCE, "offsets": POSITION_TOLERANCE,
+                  "normals": NORMAL_TOLERANCE}
+
+
+def _close_or_equal(actual, expected, tolerance: float | None, where: str) -> None:
+    if tolerance is None or actual is None or expected is None:
+        if isinstance(actual, np.ndarray):
+            assert actual.shape == expected.shape and np.array_equal(actual, expected), \
+                f"{where}: {np.count_nonzero(actual != expected) if actual.shape == expected.shape else 'shape'} values differ"
+        else:
+            assert actual == expected, f"{where}: {actual!r} != {expected!r}"
+        return
+    actual, expected = np.asarray(actual, dtype=np.float64), np.asarray(expected, dtype=np.float64)
+    assert actual.shape == expected.shape, f"{where}: shape {actual.shape} != {expected.shape}"
+    worst = float(np.abs(actual - expected).max(initial=0.0))
+    assert worst <= tolerance, f"{where}: off by {worst:.3g}, more than the generator's rounding ({tolerance:.3g})"
+
+
+def _usd_value(value):
+    return np.array(value) if hasattr(value, "__len__") and not isinstance(value, str) and len(value) and \
+        not isinstance(value[0], str) else value
+
+
+def assert_same_usd(actual: Path, expected: Path) -> None:
+    """Two USD files hold the same prims, metadata, attributes and samples (rounded values within their grid)."""
+    a, e = Usd.Stage.Open(str(actual)), Usd.Stage.Open(str(expected))
+    for getter in ("GetStartTimeCode", "GetEndTimeCode", "GetTimeCodesPerSecond", "GetFramesPerSecond"):
+        assert getattr(a, getter)() == getattr(e, getter)(), getter
+    assert a.GetRootLayer().documentation == e.GetRootLayer().documentation
+    assert a.GetDefaultPrim().GetPath() == e.GetDefaultPrim().GetPath()
+    prims_a = [p for p in a.TraverseAll()] + list(a.GetPseudoRoot().GetAllChildren())
+    paths_a = sorted({str(p.GetPath()) for p in prims_a})
+    paths_e = sorted({str(p.GetPath()) for p in list(e.TraverseAll()) + list(e.GetPseudoRoot().GetAllChildren())})
+    assert paths_a == paths_e, "prim paths differ"
+    for path in paths_a:
+        pa, pe = a.GetPrimAtPath(path), e.GetPrimAtPath(path)
+        assert (pa.GetTypeName(), pa.GetSpecifier(), list(pa.GetAppliedSchemas())) == \
+            (pe.GetTypeName(), pe.GetSpecifier(), list(pe.GetAppliedSchemas())), path
+        assert [r.GetName() for r in pa.GetRelationships()] == [r.GetName() for r in pe.GetRelationships()], path
+        for rel in pa.GetRelationships():
+            assert rel.GetTargets() == pe.GetRelationship(rel.GetName()).GetTargets(), f"{path}.{rel.GetName()}"
+        names = [x.GetName() for x in pa.GetAttributes()]
+        assert names == [x.GetName() for x in pe.GetAttributes()], path
+        for name in names:
+            attr_a, attr_e = pa.GetAttribute(name), pe.GetAttribute(name)
+            where = f"{path}.{name}"
+            assert str(attr_a.GetTypeName()) == str(attr_e.GetTypeName()), where
+            assert attr_a.GetMetadata("interpolation") == attr_e.GetMetadata("interpolation"), where
+            times = attr_a.GetTimeSamples()
+            assert times == attr_e.GetTimeSamples(), where
+            for time in [Usd.TimeCode.Default(), *times]:
+                _close_or_equal(_usd_value(attr_a.Get(time)), _usd_value(attr_e.Get(time)),
+                                USD_TOLERANCES.get(name), f"{where} at {time}")
+
+
+def assert_same_glb(actual: Path, expected: Path) -> None:
+    """Two GLB files hold the same JSON and accessor values (positions and normals within their grid)."""
+    a, e = pygltflib.GLTF2.load(str(actual)), pygltflib.GLTF2.load(str(expected))
+    json_a, json_e = json.loads(a.to_json()), json.loads(e.to_json())
+    for accessor_a, accessor_e in zip(json_a["accessors"], json_e["accessors"]):
+        for bound in ("min", "max"):
+            if bound in accessor_a or bound in accessor_e:
+                _close_or_equal(accessor_a.pop(bound, None), accessor_e.pop(bound, None), POSITION_TOLERANCE,
+                                f"accessor {bound}")
+    assert json_a == json_e, "the glTF JSON differs"
+    tolerance = {}
+    for mesh in a.meshes:
+        for primitive in mesh.primitives:
+            tolerance[primitive.attributes.POSITION] = POSITION_TOLERANCE
+            tolerance[primitive.attributes.NORMAL] = NORMAL_TOLERANCE
+            for target in primitive.targets:
+                tolerance[target["POSITION"]] = POSITION_TOLERANCE
+    assert len(a.binary_blob()) == len(e.binary_blob())
+    for index in range(len(a.accessors)):
+        _close_or_equal(read_accessor(a, index), read_accessor(e, index), tolerance.get(index), f"accessor {index}")
+
+
+def test_generator_is_deterministic(tmp_path):
+    """Two runs on one machine write the same bytes."""
+    first = load_generator().generate(_folder(tmp_path / "first"))
+    second = load_generator().generate(_folder(tmp_path / "second"))
+    assert [p.name for p in first] == [p.name for p in second] == ["blocked_emotions.usda", "blocked_emotions.glb"]
+    for a, b in zip(first, second):
+        assert a.read_bytes() == b.read_bytes(), f"two runs of make_assets.py ({a.name})"
+
+
+def test_generator_reproduces_the_committed_files(tmp_path):
+    """What make_assets.py writes is the committed sample, but for floating-point accidents of the machine.
+
+    A failure here means the committed files are stale: rerun ``python sample_assets/make_assets.py``
+    and commit the result.
+    """
     written = load_generator().generate(tmp_path)
     assert sorted(p.name for p in written) == ["blocked_emotions.glb", "blocked_emotions.usda"]
-    for path in written:
-        committed = ASSETS / path.name
-        assert path.read_bytes() == committed.read_bytes(), (
-            f"{committed} differs from what make_assets.py generates; rerun "
-            f"`python sample_assets/make_assets.py` and commit the result")
+    assert_same_usd(tmp_path / "blocked_emotions.usda", USDA)
+    assert_same_glb(tmp_path / "blocked_emotions.glb", GLB)
+
+
+@pytest.mark.parametrize("change", ["a normal", "a weight", "a name"])
+def test_the_committed_file_check_sees_a_real_change(tmp_path, change):
+    """The comparison above fails on what is not a rounding accident (so it can fail)."""
+    written = load_generator().generate(tmp_path)
+    stage = Usd.Stage.Open(str(written[0]))
+    if change == "a normal":
+        attr = UsdGeom.Mesh(stage.GetPrimAtPath("/FacePrototype")).GetNormalsAttr()
+        normals = np.array(attr.Get())
+        normals[7] = -normals[7]
+        attr.Set(Vt.Vec3fArray.FromNumpy(normals))
+    elif change == "a weight":
+        attr = UsdSkel.Animation(stage.GetPrimAtPath("/Faces/Happy/happy")).GetBlendShapeWeightsAttr()
+        time = attr.GetTimeSamples()[1]
+        weights = np.array(attr.Get(time))
+        weights[0] += 1e-6
+        attr.Set(Vt.FloatArray.FromNumpy(weights), time)
+    else:
+        anim = UsdSkel.Animation(stage.GetPrimAtPath("/Faces/Happy/happy"))
+        names = list(anim.GetBlendShapesAttr().Get())
+        anim.GetBlendShapesAttr().Set(Vt.TokenArray(names[1:] + names[:1]))
+    stage.GetRootLayer().Save()
+    with pytest.raises(AssertionError):
+        assert_same_usd(written[0], USDA)
+    # a normal moved within its rounding step is not a difference
+    if change == "a normal":
+        stage = Usd.Stage.Open(str(load_generator().generate(_folder(tmp_path / "again"))[0]))
+        attr = UsdGeom.Mesh(stage.GetPrimAtPath("/FacePrototype")).GetNormalsAttr()
+        normals = np.array(attr.Get())
+        normals[7, 0] += 1e-3
+        attr.Set(Vt.Vec3fArray.FromNumpy(normals))
+        stage.GetRootLayer().Save()
+        assert_same_usd(tmp_path / "again" / "blocked_emotions.usda", USDA)
+
+
+def _folder(path: Path) -> Path:
+    path.mkdir()
+    return path
 
 
 def test_sample_assets_stay_small():
