@@ -410,3 +410,35 @@ def test_dask_workers_make_the_rows_and_the_batch_writes_the_page(tmp_path, monk
     text = (tmp_path / "review" / "index.html").read_text()
     assert text.count("<tr ") == 4 and text.count('class="error"') == 1
     assert html.escape(str((tmp_path / "shots" / HOSTILE).absolute())) in text  # Dask shots have absolute paths
+
+
+def test_a_batch_stopped_by_a_signal_writes_no_page(tmp_path):
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    script = shutil.which("pikupiku-usd", path=str(Path(sys.executable).parent))
+    assert script, "the console script is not installed next to this Python"
+    make_farm(tmp_path)
+    (tmp_path / "shots" / "broken.usda").unlink()
+    for i in range(40):
+        shutil.copy(tmp_path / "shots" / "a.usda", tmp_path / "shots" / f"s{i:02d}.usda")
+    proc = subprocess.Popen(
+        [script, "batch", "shots", "--out-dir", "out", "--map", "map.yaml", "--jobs", "2", "--review", "review"],
+        cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
+    )
+    try:
+        deadline = time.monotonic() + 120
+        while not list((tmp_path / "out").rglob("*.usda")) and proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert proc.poll() is None, proc.communicate()
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    assert proc.returncode == 128 + signal.SIGTERM, err
+    assert list((tmp_path / "out").rglob("*.usda"))  # the finished shots stay
+    assert not (tmp_path / "review").exists()  # no page, no image, no folder
