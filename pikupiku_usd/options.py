@@ -25,8 +25,13 @@ MODES = ("lively", "paper")
 RANGES = ("match", "reference")
 #: The default of ``range`` in each mode.
 RANGE_BY_MODE = {"lively": "match", "paper": "reference"}
+#: Versions of lively mode's rules: 3 (ALGORITHM.md rules 1-8) and 4 (adds the randomised guard tenure and the
+#: roughness match, docs/algorithm-v4.md); ``lively: 3`` gives version 3's output bit for bit.
+LIVELY_VERSIONS = (3, 4)
+#: The default version of lively mode's rules.
+LIVELY_DEFAULT = 4
 #: Options that only lively mode has; giving one with ``mode: paper`` is an error.
-LIVELY_ONLY = ("guard", "band")
+LIVELY_ONLY = ("guard", "band", "lively")
 #: Options of coupled twins only (:func:`pikupiku_usd.sampler.detail_twins`), not of one channel.
 TWIN_ONLY = ("couple_tolerance",)
 #: ``coverage`` values: leave a channel the references do not cover as blocked, or detail it anyway.
@@ -53,7 +58,7 @@ def _option(default: Any, help: str) -> Any:
 class SamplerOptions:
     """Options of :func:`pikupiku_usd.sampler.detail` for one channel.
 
-    ``None`` in ``sigma``, ``guard`` and ``range`` means "the default that follows from
+    ``None`` in ``sigma``, ``guard``, ``range`` and ``lively`` means "the default that follows from
     the other options" (see :meth:`effective`); ``band`` None is off.
     """
 
@@ -65,8 +70,9 @@ class SamplerOptions:
     guard: int | None = _option(None, "lively: frames during which a copied reference frame is not copied again (default window, 0 off)")
     range: str | None = _option(None, "match (bring the reference to the blocked levels) or reference (default: match in lively, reference in paper)")
     band: float | None = _option(None, "lively: keep patches whose centre is within this of the blocked value (default off)")
+    lively: int | None = _option(None, "lively: version of the rules, 4 (randomised guard tenure, roughness match) or 3 (version 3 exactly) (default 4)")
     couple_tolerance: float = _option(0.05, "twins: a frame is detailed jointly where the blocked twins are this close over the window ahead")
-    seed: int | None = _option(None, "seed of the k > 1 draw (None: fresh entropy)")
+    seed: int | None = _option(None, "seed of the random draws: k > 1 and lively 4's guard tenure (None: fresh entropy for k > 1 in paper mode and lively 3; 0 in lively 4)")
 
     def as_kwargs(self) -> dict[str, Any]:
         """The fields as keyword arguments of :func:`pikupiku_usd.sampler.detail` (one channel)."""
@@ -84,7 +90,7 @@ class SamplerOptions:
         """The options as the sampler applies them to a curve of ``frames`` frames.
 
         The window shrinks to the largest odd one that fits a shorter curve; ``sigma``,
-        ``guard`` and ``range`` take the defaults that follow from the window and the mode.
+        ``guard``, ``range`` and ``lively`` take the defaults that follow from the window and the mode.
         """
         window = self.window
         if frames is not None and frames < window:
@@ -95,6 +101,7 @@ class SamplerOptions:
             sigma=float(window) / SIGMA_DIVISOR if self.sigma is None else self.sigma,
             guard=(window if self.guard is None else self.guard) if self.mode == "lively" else None,
             range=RANGE_BY_MODE.get(self.mode, "match") if self.range is None else self.range,
+            lively=(LIVELY_DEFAULT if self.lively is None else self.lively) if self.mode == "lively" else None,
         )
 
 

@@ -165,6 +165,8 @@ def detail_pass(
         # This form gives strength 1 the sampler's output and 0 the blocked curve exactly
         # (blocked + s * (out - blocked) is off by an ulp at s = 1).
         strength = ch.policy.strength
+        if ch.options.effective(ch.blocked.size).lively == 4:  # version 4: the roughness match, before the blend
+            out = sampler.roughness_match(ch.blocked, out, ch.references, anim.fps).curve
         final = (1.0 - strength) * ch.blocked + strength * np.asarray(out, dtype=np.float64)
         error = strays(ch.blocked, final, ch.policy)
         if error is not None:  # restored: the weights stay as blocked

@@ -34,8 +34,10 @@ from ._measures import (
     MIN_REFERENCE_RUNS,
     frozen_frames,
     hold_frames,
+    hold_jerk_ratio,
     in_level_band,
     ks_distance,
+    reference_jerks,
     third_differences,
 )
 from .channel import ChannelQuality, channel_quality
@@ -58,8 +60,10 @@ __all__ = [
     "channel_quality",
     "frozen_frames",
     "hold_frames",
+    "hold_jerk_ratio",
     "in_level_band",
     "ks_distance",
+    "reference_jerks",
     "summarize",
     "summarize_twins",
     "third_differences",

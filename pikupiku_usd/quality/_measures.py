@@ -94,6 +94,22 @@ def in_level_band(values: np.ndarray, levels: np.ndarray, band: float = LEVEL_BA
     return nearest <= band
 
 
+def reference_jerks(references, levels: np.ndarray) -> np.ndarray:
+    """The third differences of every run of 4 consecutive frames of one reference curve whose 4 values
+    are all within :data:`LEVEL_BAND` of one of ``levels`` (the hold levels), curve by curve, in order."""
+    jerks = [third_differences(r, in_level_band(r, levels)) for r in references]
+    return np.concatenate(jerks) if jerks else np.zeros(0)
+
+
+def hold_jerk_ratio(hold_jerk: float | None, jerks_ref: np.ndarray) -> float | None:
+    """``hold_jerk / RMS(jerks_ref)``; None when either is undefined or 0, or with fewer than
+    :data:`MIN_REFERENCE_RUNS` reference runs."""
+    reference_jerk = rms(jerks_ref)
+    if hold_jerk is None or not reference_jerk or jerks_ref.size < MIN_REFERENCE_RUNS:
+        return None
+    return hold_jerk / reference_jerk
+
+
 def ks_distance(a: np.ndarray, b: np.ndarray) -> float | None:
     """Two-sample Kolmogorov-Smirnov statistic ``sup_x |F_a(x) - F_b(x)|`` (``scipy.stats.ks_2samp``).
 

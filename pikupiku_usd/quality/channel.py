@@ -11,14 +11,15 @@ import numpy as np
 
 from ._measures import (
     FROZEN_STEP,
-    MIN_REFERENCE_RUNS,
     fraction,
     rms,
     step_sizes,
     frozen_frames,
+    hold_jerk_ratio,
     hold_frames,
     in_level_band,
     ks_distance,
+    reference_jerks,
     third_differences,
 )
 
@@ -185,18 +186,14 @@ def channel_quality(
     hold_steps = step_sizes(s)[holds]
 
     ref_steps: list[np.ndarray] = []
-    ref_jerks: list[np.ndarray] = []
     for r in refs:
         band = in_level_band(r, levels)
         pair = band[1:] & band[:-1]
         ref_steps.append(np.abs(np.diff(r))[pair] if r.size > 1 else np.zeros(0))
-        ref_jerks.append(third_differences(r, band))
     steps_ref = np.concatenate(ref_steps) if ref_steps else np.zeros(0)
-    jerks_ref = np.concatenate(ref_jerks) if ref_jerks else np.zeros(0)
+    jerks_ref = reference_jerks(refs, levels)
     reference_jerk = rms(jerks_ref)
-    ratio = None
-    if hold_jerk is not None and reference_jerk and jerks_ref.size >= MIN_REFERENCE_RUNS:
-        ratio = hold_jerk / reference_jerk
+    ratio = hold_jerk_ratio(hold_jerk, jerks_ref)
 
     half = steps_ref.size // 2
     floor = ks_distance(steps_ref[:half], steps_ref[half:]) if half else None

@@ -43,10 +43,13 @@ from pikupiku_usd.sampler._entry import detail, detail_brute_force, detail_twins
 from pikupiku_usd.sampler._many import ChannelJob, detail_many
 from pikupiku_usd.sampler._plan import gaussian_falloff, joint_steps
 from pikupiku_usd.sampler.levels import LevelMatch, level_match
+from pikupiku_usd.sampler.roughness import ROUGHNESS_LADDER, RoughnessMatch, roughness_match, smooth
 
 __all__ = [
+    "ROUGHNESS_LADDER",
     "ChannelJob",
     "LevelMatch",
+    "RoughnessMatch",
     "compile_kernels",
     "detail",
     "detail_brute_force",
@@ -57,4 +60,6 @@ __all__ = [
     "joint_steps",
     "kernels_cached",
     "level_match",
+    "roughness_match",
+    "smooth",
 ]

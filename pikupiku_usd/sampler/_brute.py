@@ -23,7 +23,7 @@ def _patches(plan: Plan) -> np.ndarray:
 
 
 def _rng(plan: Plan):
-    return np.random.default_rng(plan.seed) if plan.k > 1 else None
+    return plan.generator() if plan.k > 1 else None
 
 
 def run(plan: Plan) -> np.ndarray:
@@ -54,7 +54,7 @@ def run_twins(plan: TwinPlan) -> tuple[np.ndarray, np.ndarray]:
             inside = np.flatnonzero(a.in_band(t) & b.in_band(t))
             if inside.size:
                 candidates = inside
-        if a.plan.guard > 0:
+        if a.plan.guards[t] > 0:
             fresh = candidates[a.fresh(candidates, t) & b.fresh(candidates, t)]
             if fresh.size:
                 candidates = fresh
@@ -132,8 +132,8 @@ class _Lively:
         return np.abs(self.centres - self.plan.blocked[t]) <= self.plan.band
 
     def fresh(self, candidates: np.ndarray, t: int) -> np.ndarray:
-        """Which ``candidates`` the guard leaves: centres not copied at steps ``t-G .. t-1``."""
-        return self.last_copied[self.frame[candidates]] < t - self.plan.guard
+        """Which ``candidates`` the guard leaves: centres not copied at steps ``t-G_t .. t-1``."""
+        return self.last_copied[self.frame[candidates]] < t - self.plan.guards[t]
 
     def copy(self, t: int, best: int) -> None:
         self.s[t] = self.centres[best]
@@ -147,7 +147,7 @@ class _Lively:
             inside = np.flatnonzero(self.in_band(t))
             if inside.size:
                 candidates = inside
-        if self.plan.guard > 0:
+        if self.plan.guards[t] > 0:
             fresh = candidates[self.fresh(candidates, t)]
             if fresh.size:
                 candidates = fresh

@@ -48,7 +48,12 @@ _DOC_OPTIONS = """
         ``reference`` (as recorded) in paper mode.
     band : float or None, optional
         Lively mode: only patches whose centre is within ``band`` of the blocked
-        value are candidates (unless none is); None is off."""
+        value are candidates (unless none is); None is off.
+    lively : {3, 4} or None, optional
+        Lively mode's version (None: 4). Version 4 draws the guard's tenure at every
+        step, ``G_t = min(G + r_t, T)`` with ``G`` the guard and ``r_t`` uniform in
+        ``0 .. 5 G``, from the channel's generator (docs/algorithm-v4.md); 3 is
+        version 3 exactly."""
 
 _DOC_RAISES = """
     Raises
@@ -56,7 +61,8 @@ _DOC_RAISES = """
     SamplerError
         On an even or < 3 window, alpha outside [0, 1], a non-positive sigma,
         k < 1, an unknown mode or range, a negative or non-integer guard, a
-        non-positive or non-finite band, guard or band given with mode='paper', an
+        non-positive or non-finite band, lively not 3, 4 or None, guard, band or
+        lively given with mode='paper', an
         invalid seed, a level-match scale that would be infinite, non-finite values
         in ``blocked`` or a reference (naming which reference and index), an empty
         ``blocked`` or ``references``, no reference long enough to give a patch, or
@@ -82,7 +88,9 @@ _DOC_ONE = (
     + _DOC_OPTIONS
     + """
     seed : None or int, optional
-        Seed of ``numpy.random.default_rng`` for ``k > 1``; unused when ``k == 1``.
+        Seed of ``numpy.random.default_rng`` for ``k > 1`` and version 4's tenure
+        (None: 0 in version 4, fresh entropy otherwise); unused when ``k == 1`` in
+        paper mode and version 3.
     channel : str or None, optional
         Name of the channel, used only in warnings and error messages.
 
@@ -112,7 +120,8 @@ _DOC_TWINS = (
         existing right-part frame ``u = t .. min(T-1, t+h)``.
     seed : None, int or (int or None, int or None), optional
         Seeds of each twin's ``numpy.random.default_rng`` for ``k > 1`` (one value:
-        the same seed for both generators); a joint step draws from A's only.
+        the same seed for both generators); a joint step draws from A's only, and
+        version 4's tenure (one a step, for both) is drawn from A's.
     channel : str, (str, str) or None, optional
         Names of the twins (one value: both), used only in warnings and errors.
 
@@ -143,12 +152,13 @@ def _entry_point(run: Callable, name: str, summary: str) -> Callable[..., np.nda
         guard: int | None = DEFAULTS["guard"],
         range: str | None = DEFAULTS["range"],
         band: float | None = DEFAULTS["band"],
+        lively: int | None = DEFAULTS["lively"],
         seed=None,
         channel: str | None = None,
     ) -> np.ndarray:
         plan = _plan(
             blocked, references, window=window, alpha=alpha, sigma=sigma, k=k,
-            mode=mode, guard=guard, range=range, band=band, seed=seed, channel=channel,
+            mode=mode, guard=guard, range=range, band=band, lively=lively, seed=seed, channel=channel,
         )
         emit(plan)
         return run(plan)
@@ -173,13 +183,14 @@ def _twin_entry_point(run: Callable, name: str, summary: str) -> Callable[..., t
         guard: int | None = DEFAULTS["guard"],
         range: str | None = DEFAULTS["range"],
         band: float | None = DEFAULTS["band"],
+        lively: int | None = DEFAULTS["lively"],
         couple_tolerance: float = DEFAULTS["couple_tolerance"],
         seed=None,
         channel=None,
     ) -> tuple[np.ndarray, np.ndarray]:
         plan = _plan_twins(
             blocked_a, blocked_b, references_a, references_b, window=window, alpha=alpha, sigma=sigma, k=k,
-            mode=mode, guard=guard, range=range, band=band, couple_tolerance=couple_tolerance, seed=seed,
+            mode=mode, guard=guard, range=range, band=band, lively=lively, couple_tolerance=couple_tolerance, seed=seed,
             channel=channel,
         )
         emit(plan)

@@ -248,29 +248,32 @@ def _step(ref, valid, blocked, terms, env, centres, guard, band, k, rng, draw, s
 
 
 @njit(cache=True, nogil=True)
-def lively(ref, valid, blocked, terms, env, centres, guard, band, k, rng, draw, scratch, out):
+def lively(ref, valid, blocked, terms, env, centres, guards, band, k, rng, draw, scratch, out):
     """Lively mode's steps (ALGORITHM.md, "Lively mode") over one channel (one row); fills ``out``.
 
     Terms kinds are the rows of :func:`pikupiku_usd.sampler._plan.lively_step_weights`.
-    ``band`` is inf when off, ``guard`` 0 when off. With ``draw`` (k > 1), each step
+    ``band`` is inf when off; ``guards[t]`` is step t's guard tenure (0: off at that
+    step; version 3: the guard at every step). With ``draw`` (k > 1), each step
     picks rank ``rng.integers(k_eff)`` among its k nearest; else the nearest.
     """
     best_d = np.empty(k)
     best_i = np.empty(k, np.int64)
     for t in range(blocked.shape[1]):
-        _step(ref, valid, blocked, terms, env, centres, guard, band, k, rng, draw, scratch, out, best_d, best_i, t, 0, 1)
+        _step(ref, valid, blocked, terms, env, centres, guards[t], band, k, rng, draw, scratch, out, best_d, best_i, t, 0, 1)
 
 
 @njit(cache=True, nogil=True)
-def twins(ref, valid, blocked, joint, terms, env, centres, guard, band, k, rng_a, rng_b, draw, scratch, out):
+def twins(ref, valid, blocked, joint, terms, env, centres, guards, band, k, rng_a, rng_b, draw, scratch, out):
     """Two coupled twins (ALGORITHM.md rule 7; rows 0 = A and 1 = B); fills ``out``.
 
     At a ``joint`` step both rows are searched together (A's generator draws); otherwise
-    A's step and then B's, each alone with its own generator.
+    A's step and then B's, each alone with its own generator. ``guards[t]``: step t's
+    guard tenure, one for both twins.
     """
     best_d = np.empty(k)
     best_i = np.empty(k, np.int64)
     for t in range(blocked.shape[1]):
+        guard = guards[t]
         if joint[t]:
             _step(ref, valid, blocked, terms, env, centres, guard, band, k, rng_a, draw, scratch, out, best_d, best_i, t, 0, 2)
         else:
@@ -357,11 +360,12 @@ def _run_lively(plans: tuple[Plan, ...], ref: np.ndarray, valid: np.ndarray, env
         np.zeros((rows, first.window)),
     )
     # With k == 1 no generator is used (nor made from the seed); the kernel needs one of the type.
-    rngs = [np.random.default_rng(p.seed if p.k > 1 else 0) for p in plans]
+    rngs = [p.generator() if p.k > 1 else np.random.default_rng(0) for p in plans]
     draw = first.k > 1
+    guards = np.ascontiguousarray(first.guards, dtype=np.int64)  # one tenure a step (twins: A's, for both)
     if joint is None:
-        lively(ref, valid, blocked, terms, env, centres, first.guard, band, k, rngs[0], draw, _scratch(env), out)
+        lively(ref, valid, blocked, terms, env, centres, guards, band, k, rngs[0], draw, _scratch(env), out)
     else:
-        twins(ref, valid, blocked, joint, terms, env, centres, first.guard, band, k, rngs[0], rngs[1], draw,
+        twins(ref, valid, blocked, joint, terms, env, centres, guards, band, k, rngs[0], rngs[1], draw,
               _scratch(env), out)
     return tuple(out.s[c].copy() for c in range(rows))

@@ -9,6 +9,7 @@ the positions that exist on its own, from the step's frame.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import numbers
 from dataclasses import dataclass
@@ -17,7 +18,12 @@ from typing import Sequence
 import numpy as np
 
 from pikupiku_usd.errors import SamplerError
-from pikupiku_usd.options import DEFAULTS, LIVELY_ONLY, MODES, RANGE_BY_MODE, RANGES, SIGMA_DIVISOR
+from pikupiku_usd.options import (
+    DEFAULTS, LIVELY_DEFAULT, LIVELY_ONLY, LIVELY_VERSIONS, MODES, RANGE_BY_MODE, RANGES, SIGMA_DIVISOR,
+)
+
+#: Version 4's guard tenure: at step t the guard holds the last ``G + r_t`` steps, ``r_t`` uniform in ``0 .. TENURE_SPREAD * G``.
+TENURE_SPREAD = 5
 from pikupiku_usd.sampler.levels import level_match
 
 
@@ -36,6 +42,9 @@ class Plan:
     seed: object
     guard: int  # lively: frames (at most the curve's length); 0 off (and in paper mode)
     band: float | None  # lively: None off
+    lively: int | None  # lively mode's version (3 or 4); None in paper mode
+    guards: np.ndarray  # (T,) int64 lively: the guard's tenure G_t at each step (version 3: all ``guard``)
+    tenure_draws: int  # values this channel's generator gave for the tenure before any k draw (0 or T)
     scale: float  # the level-match scale c applied to the references (1: unchanged)
     warnings: tuple[str, ...]
     unchanged: bool  # curve too short for any window: returned as it is
@@ -44,10 +53,38 @@ class Plan:
     def half(self) -> int:
         return (self.window - 1) // 2
 
+    def generator(self) -> np.random.Generator:
+        """The channel's generator as the k draws find it: after the tenure's draws, if this channel made them.
+
+        Version 4 seeds it with 0 when no seed is given (its tenure is drawn at every step).
+        """
+        seed = 0 if self.seed is None and self.lively == 4 else self.seed
+        rng = np.random.default_rng(seed)
+        if self.tenure_draws:
+            _draw_tenure(rng, self.tenure_draws, self.guards.size)
+        return rng
+
     def paper_weights(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The weights of the paper's start (right part, g_j), scan and finish (left part, g_j)."""
         left = np.arange(self.window) < self.half
         return np.where(left, 0.0, self.falloff), self.weights, np.where(left, self.falloff, 0.0)
+
+
+def _draw_tenure(rng: np.random.Generator, base: int, length: int) -> np.ndarray:
+    """``r_t`` for ``t = 0 .. T-1``: one call, ``rng.integers(0, TENURE_SPREAD * base + 1, size=T)``."""
+    return rng.integers(0, TENURE_SPREAD * base + 1, size=length)
+
+
+def tenure(seed, lively: int | None, guard: int, length: int) -> tuple[np.ndarray, int]:
+    """``(G_t for every step, how many values were drawn)`` of a lively channel whose guard (as applied) is ``guard``.
+
+    Version 3: ``G_t = guard``, nothing drawn. Version 4 with ``guard > 0``: ``G_t = min(guard + r_t, T)``,
+    ``r_t`` from ``numpy.random.default_rng(seed)`` (seed None: 0) by :func:`_draw_tenure`.
+    """
+    if lively != 4 or guard == 0:
+        return np.full(length, min(guard, length), np.int64), 0
+    r = _draw_tenure(np.random.default_rng(0 if seed is None else seed), guard, length)
+    return np.minimum(guard + r, length).astype(np.int64), guard
 
 
 def where(channel: str | None) -> str:
@@ -129,14 +166,14 @@ def _match_levels(pool: np.ndarray, curve: np.ndarray, place: str) -> tuple[np.n
     return match.apply(pool), match.scale
 
 
-def _check_options(place, window, alpha, sigma, k, mode, guard, range, band, seed) -> None:
+def _check_options(place, window, alpha, sigma, k, mode, guard, range, band, lively, seed) -> None:
     if mode not in MODES:
         raise SamplerError(f"{place}: mode={mode!r}; expected one of {', '.join(MODES)}")
     if mode == "paper":
-        given = [f"{name}={value!r}" for name, value in zip(LIVELY_ONLY, (guard, band)) if value is not None]
+        given = [f"{name}={value!r}" for name, value in zip(LIVELY_ONLY, (guard, band, lively)) if value is not None]
         if given:
             raise SamplerError(
-                f"{place}: {', '.join(given)} given with mode='paper'; {' and '.join(LIVELY_ONLY)} belong to "
+                f"{place}: {', '.join(given)} given with mode='paper'; {', '.join(LIVELY_ONLY)} belong to "
                 "lively mode: drop them or use mode='lively'"
             )
     if range is not None and range not in RANGES:
@@ -153,6 +190,11 @@ def _check_options(place, window, alpha, sigma, k, mode, guard, range, band, see
         raise SamplerError(
             f"{place}: guard={guard!r}; expected an integer >= 0 (frames; 0 turns it off), or None for the window"
         )
+    if lively is not None and (not is_integer(lively) or lively not in LIVELY_VERSIONS):
+        raise SamplerError(
+            f"{place}: lively={lively!r}; expected one of {', '.join(map(str, LIVELY_VERSIONS))} (3: version 3's output "
+            f"exactly), or None for {LIVELY_DEFAULT}"
+        )
     if band is not None and (not _is_real(band) or not _is_finite(band) or band <= 0):
         raise SamplerError(f"{place}: band={band!r}; expected a finite number > 0 (weight units), or None (off)")
     # Only what the docs promise: a Generator (or BitGenerator, SeedSequence) would be
@@ -162,10 +204,11 @@ def _check_options(place, window, alpha, sigma, k, mode, guard, range, band, see
         raise SamplerError(f"{place}: seed={seed!r} is not a valid seed; expected None or an integer >= 0")
 
 
-def plan(blocked, references, *, window, alpha, sigma, k, mode, guard, range, band, seed, channel) -> Plan:
+def plan(blocked, references, *, window, alpha, sigma, k, mode, guard, range, band, lively=None, seed, channel) -> Plan:
     """Validate one channel's arguments and prepare it (see :func:`pikupiku_usd.sampler.detail`)."""
     place = where(channel)
-    _check_options(place, window, alpha, sigma, k, mode, guard, range, band, seed)
+    _check_options(place, window, alpha, sigma, k, mode, guard, range, band, lively, seed)
+    lively = (LIVELY_DEFAULT if lively is None else int(lively)) if mode == "lively" else None
     window, alpha, k = int(window), float(alpha), int(k)
     band = None if band is None else float(band)
     matched = (RANGE_BY_MODE[mode] if range is None else range) == "match"
@@ -191,7 +234,8 @@ def plan(blocked, references, *, window, alpha, sigma, k, mode, guard, range, ba
                 f"{place}: the curve has {length} frame(s), fewer than the 3 any window needs; it is returned unchanged"
             )
             empty = np.empty(0)
-            return Plan(channel, mode, curve, (), window, empty, empty, k, seed, 0, band, 1.0, tuple(notes), True)
+            return Plan(channel, mode, curve, (), window, empty, empty, k, seed, 0, band, lively,
+                        np.zeros(length, np.int64), 0, 1.0, tuple(notes), True)
         notes.append(f"{place}: the curve has {length} frames, fewer than window={window}; using window={fitted} for it")
         window = fitted
     if not (sizes >= window).any():
@@ -220,12 +264,11 @@ def plan(blocked, references, *, window, alpha, sigma, k, mode, guard, range, ba
     g = gaussian_falloff(window, float(window) / SIGMA_DIVISOR if sigma is None else float(sigma))
     left = np.arange(window) < (window - 1) // 2
     weights = np.where(left, alpha * g, (1.0 - alpha) * g)
-    if mode == "lively":
-        # The guarded steps go back at most to step 0: a longer guard is the same guard.
-        guard = min(window if guard is None else int(guard), length)
-    else:
-        guard = 0
-    return Plan(channel, mode, curve, usable, window, weights, g, k, seed, guard, band, scale, tuple(notes), False)
+    guard = (window if guard is None else int(guard)) if mode == "lively" else 0
+    # The guarded steps go back at most to step 0: a longer guard is the same guard.
+    guards, tenure_draws = tenure(seed, lively, guard, length)
+    return Plan(channel, mode, curve, usable, window, weights, g, k, seed, min(guard, length), band, lively,
+                guards, tenure_draws, scale, tuple(notes), False)
 
 
 @dataclass(frozen=True)
@@ -277,6 +320,8 @@ def plan_twins(blocked_a, blocked_b, references_a, references_b, *, couple_toler
             f"{place}: the twins' blocked curves have {a.blocked.size} and {b.blocked.size} frames; "
             "expected the same number (twins are channels of one animation)"
         )
+    # One tenure a step for the pair, drawn from A's generator; B's is not advanced by it.
+    b = dataclasses.replace(b, guards=a.guards, tenure_draws=0)
     lengths_a = [np.asarray(r).size for r in references_a]
     lengths_b = [np.asarray(r).size for r in references_b]
     if lengths_a != lengths_b:
