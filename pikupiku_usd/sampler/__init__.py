@@ -43,10 +43,12 @@ from pikupiku_usd.sampler._entry import detail, detail_brute_force, detail_twins
 from pikupiku_usd.sampler._many import ChannelJob, detail_many
 from pikupiku_usd.sampler._plan import gaussian_falloff, joint_steps
 from pikupiku_usd.sampler.levels import LevelMatch, level_match
-from pikupiku_usd.sampler.roughness import ROUGHNESS_LADDER, RoughnessMatch, roughness_match, smooth
+from pikupiku_usd.sampler.roughness import DRIFT_WIDTH, ROUGHNESS_LADDER, ROUGHNESS_TARGET, RoughnessMatch, roughness_match, smooth
 
 __all__ = [
+    "DRIFT_WIDTH",
     "ROUGHNESS_LADDER",
+    "ROUGHNESS_TARGET",
     "ChannelJob",
     "LevelMatch",
     "RoughnessMatch",

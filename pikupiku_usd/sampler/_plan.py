@@ -21,10 +21,10 @@ from pikupiku_usd.errors import SamplerError
 from pikupiku_usd.options import (
     DEFAULTS, LIVELY_DEFAULT, LIVELY_ONLY, LIVELY_VERSIONS, MODES, RANGE_BY_MODE, RANGES, SIGMA_DIVISOR,
 )
+from pikupiku_usd.sampler.levels import level_match
 
 #: Version 4's guard tenure: at step t the guard holds the last ``G + r_t`` steps, ``r_t`` uniform in ``0 .. TENURE_SPREAD * G``.
-TENURE_SPREAD = 5
-from pikupiku_usd.sampler.levels import level_match
+TENURE_SPREAD = 12
 
 
 @dataclass(frozen=True)
@@ -44,7 +44,7 @@ class Plan:
     band: float | None  # lively: None off
     lively: int | None  # lively mode's version (3 or 4); None in paper mode
     guards: np.ndarray  # (T,) int64 lively: the guard's tenure G_t at each step (version 3: all ``guard``)
-    tenure_draws: int  # values this channel's generator gave for the tenure before any k draw (0 or T)
+    tenure_draws: int  # the guard G whose tenure this channel's generator drew (T values) before any k draw; 0: none drawn
     scale: float  # the level-match scale c applied to the references (1: unchanged)
     warnings: tuple[str, ...]
     unchanged: bool  # curve too short for any window: returned as it is

@@ -1,10 +1,16 @@
-"""Lively version 4's roughness match: after sampling, smooth a channel's detail just enough (pure).
+"""Lively version 4's finish after sampling, per channel: drift removal and the roughness match (pure).
 
-A sampled channel's hold jerk (:mod:`pikupiku_usd.quality`: RMS of the third differences
-over runs of 4 hold frames) may exceed the reference's at the same levels where the output
-jumps between patches. :func:`roughness_match` smooths the detail ``d = s - b`` by the
-least Gaussian width of :data:`ROUGHNESS_LADDER` that brings the channel's hold jerk ratio
-to at most :data:`ROUGHNESS_TARGET`, and returns ``b + smoothed d``.
+The sampled detail ``d = s - b`` carries two things the blocking should not get from it:
+
+* slow drift: over a long hold the copied stretches sit a little above or below the held
+  level for seconds at a time (a slow wander that reads as a loop or a sag);
+* roughness: where the output jumps from patch to patch, its hold jerk (:mod:`pikupiku_usd.quality`:
+  RMS of the third differences over runs of 4 hold frames) exceeds the reference's.
+
+:func:`roughness_match` removes the first by subtracting the detail's Gaussian low-pass of
+:data:`DRIFT_WIDTH` frames, then smooths the rest by the least Gaussian width of
+:data:`ROUGHNESS_LADDER` that brings the channel's hold jerk ratio to at most
+:data:`ROUGHNESS_TARGET`, and returns ``b + d'``.
 """
 
 from __future__ import annotations
@@ -15,21 +21,23 @@ from typing import Sequence
 
 import numpy as np
 
-#: The Gaussian widths tried, in frames, in this order (0: the detail as sampled).
-ROUGHNESS_LADDER = (0.0, 0.6, 0.65, 0.7, 0.75, 0.8, 0.9, 1.0, 1.2, 1.5)
-#: The hold jerk ratio (the output's over the reference's) a width must reach.
-ROUGHNESS_TARGET = 1.0
-#: The kernel reaches this many widths on each side (rounded up to whole frames).
+#: The Gaussian low-pass (width in frames) whose output is subtracted from the detail: its slow drift.
+DRIFT_WIDTH = 10.0
+#: The Gaussian widths tried, in frames, in this order (0: the detail as it is).
+ROUGHNESS_LADDER = (0.0, 0.6, 0.65, 0.7, 0.75, 0.8, 0.85, 0.9, 0.95, 1.0, 1.1, 1.2, 1.35, 1.5)
+#: The hold jerk ratio (the output's over the reference's) a width must bring the channel to.
+ROUGHNESS_TARGET = 1.1
+#: A kernel reaches this many widths on each side (rounded up to whole frames).
 KERNEL_REACH = 4.0
 
 
 @dataclass(frozen=True)
 class RoughnessMatch:
-    """The result of :func:`roughness_match`: the curve, the width used (frames) and the ratio before."""
+    """The result of :func:`roughness_match`."""
 
-    curve: np.ndarray
-    width: float
-    ratio: float | None  # the hold jerk ratio as sampled; None: undefined, left as sampled
+    curve: np.ndarray  # b + the finished detail
+    width: float  # the ladder's width used (frames; 0: none)
+    ratio: float | None  # the hold jerk ratio after drift removal, before smoothing; None: undefined
 
 
 def smooth(values: np.ndarray, width: float) -> np.ndarray:
@@ -54,37 +62,41 @@ def roughness_match(
     sampled: np.ndarray,
     references: Sequence[np.ndarray],
     fps: float,
+    *,
+    drift: float = DRIFT_WIDTH,
     ladder: Sequence[float] = ROUGHNESS_LADDER,
     target: float = ROUGHNESS_TARGET,
 ) -> RoughnessMatch:
-    """The sampled curve with its detail smoothed by the least width of ``ladder`` whose hold jerk ratio is <= ``target``.
+    """Version 4's finish of one sampled channel: drift removal, then the least smoothing of ``ladder`` that reaches ``target``.
 
-    The ratio is :attr:`pikupiku_usd.quality.ChannelQuality.hold_jerk_ratio` of ``b + smooth(s - b, w)``
-    against ``references`` (the channel's curves as loaded) at ``fps``. When the ratio is undefined
-    for the sampled curve (no hold runs, too few reference runs), the curve is returned as sampled
-    (width 0); when no width reaches the target, the last (widest) is used.
+    ``d = s - b``; ``d1 = d - smooth(d, drift)``. The ratio of a curve is
+    :attr:`pikupiku_usd.quality.ChannelQuality.hold_jerk_ratio` against ``references`` (the
+    channel's curves as loaded) at ``fps``. When ``b + d1``'s ratio is undefined (no run of 4
+    hold frames, too few reference runs) or at most ``target``, the result is ``b + d1``;
+    otherwise ``b + smooth(d1, w)`` for the first ``w`` of ``ladder`` whose ratio is at most
+    ``target``, or the last ``w`` when none is.
     """
     from pikupiku_usd.quality import hold_frames, hold_jerk_ratio, reference_jerks, third_differences
     from pikupiku_usd.quality._measures import rms
 
     b = np.asarray(blocked, dtype=np.float64)
-    s = np.asarray(sampled, dtype=np.float64)
+    detail = np.asarray(sampled, dtype=np.float64) - b
+    detail = detail - smooth(detail, drift)
     holds = hold_frames(b, fps)
     jerks_ref = reference_jerks([np.asarray(r, dtype=np.float64) for r in references], b[holds])
 
     def ratio(curve: np.ndarray) -> float | None:
         return hold_jerk_ratio(rms(third_differences(curve, holds)), jerks_ref)
 
-    first = ratio(s)
-    if first is None or first <= target:
-        return RoughnessMatch(s.copy(), 0.0, first)
-    detail = s - b
-    curve, width = s, 0.0
-    for width in ladder:
-        if width == 0:
-            continue
-        curve = b + smooth(detail, width)
-        found = ratio(curve)
-        if found is not None and found <= target:
-            break
+    curve = b + detail
+    first = ratio(curve)
+    width = 0.0
+    if first is not None and first > target:
+        for width in ladder:
+            if width == 0:
+                continue
+            curve = b + smooth(detail, width)
+            found = ratio(curve)
+            if found is not None and found <= target:
+                break
     return RoughnessMatch(curve, float(width), first)
