@@ -26,7 +26,7 @@ RANGES = ("match", "reference")
 #: The default of ``range`` in each mode.
 RANGE_BY_MODE = {"lively": "match", "paper": "reference"}
 #: Versions of lively mode's rules: 3 (ALGORITHM.md rules 1-8) and 4 (adds the randomised guard tenure and the
-#: roughness match, docs/algorithm-v4.md); ``lively: 3`` gives version 3's output bit for bit.
+#: drift removal and roughness match, docs/algorithm.md); ``lively: 3`` gives version 3's output bit for bit.
 LIVELY_VERSIONS = (3, 4)
 #: The default version of lively mode's rules.
 LIVELY_DEFAULT = 4
@@ -70,7 +70,7 @@ class SamplerOptions:
     guard: int | None = _option(None, "lively: frames during which a copied reference frame is not copied again (default window, 0 off)")
     range: str | None = _option(None, "match (bring the reference to the blocked levels) or reference (default: match in lively, reference in paper)")
     band: float | None = _option(None, "lively: keep patches whose centre is within this of the blocked value (default off)")
-    lively: int | None = _option(None, "lively: version of the rules, 4 (randomised guard tenure, roughness match) or 3 (version 3 exactly) (default 4)")
+    lively: int | None = _option(None, "lively: version of the rules, 4 (randomised guard tenure, drift removal, roughness match) or 3 (version 3 exactly) (default 4)")
     couple_tolerance: float = _option(0.05, "twins: a frame is detailed jointly where the blocked twins are this close over the window ahead")
     seed: int | None = _option(None, "seed of the random draws: k > 1 and lively 4's guard tenure (None: fresh entropy for k > 1 in paper mode and lively 3; 0 in lively 4)")
 

@@ -51,10 +51,12 @@ sigmas = st.one_of(st.none(), st.floats(0.2, 12.0), st.sampled_from([0.01, 1e-20
 guards = st.one_of(st.none(), st.sampled_from([0, 1, 2, 5]), st.integers(0, 80))
 bands = st.one_of(st.none(), st.sampled_from([1e-9, 0.001, 0.05, 0.3]), st.floats(1e-6, 3.0))
 ranges = st.sampled_from([None, "match", "reference"])
-# Both modes, with every lively option (ALGORITHM.md, "Lively mode").
+# Lively mode's versions: None (the default, 4), 4 and 3.
+versions = st.sampled_from([None, 4, 3])
+# Both modes, with every lively option (ALGORITHM.md, "Lively mode"; version 4's tenure).
 modes = st.one_of(
     st.fixed_dictionaries({"mode": st.just("paper"), "range": ranges}),
-    st.fixed_dictionaries({"mode": st.just("lively"), "guard": guards, "band": bands, "range": ranges}),
+    st.fixed_dictionaries({"mode": st.just("lively"), "guard": guards, "band": bands, "range": ranges, "lively": versions}),
 )
 
 
@@ -146,7 +148,8 @@ def _structured(rng, size, kind):
     k=st.sampled_from([1, 1, 3]),
     scale=st.sampled_from([1.0, 1e-305, 1e300]),
     mode=st.sampled_from(
-        [{"mode": "paper"}, {"mode": "lively"}, {"mode": "lively", "guard": 40, "band": 0.05}, {"mode": "lively", "guard": 0, "band": 0.01}]
+        [{"mode": "paper"}, {"mode": "lively"}, {"mode": "lively", "lively": 3}, {"mode": "lively", "guard": 40, "band": 0.05},
+         {"mode": "lively", "guard": 40, "band": 0.05, "lively": 3}, {"mode": "lively", "guard": 0, "band": 0.01}]
     ),
 )
 def test_fast_equals_brute_force_on_long_and_many_tiny_references(seed, kind, layout, window, alpha, sigma, k, scale, mode):
@@ -209,10 +212,10 @@ def test_real_openface_data_with_ties(refdata, au):
     keys = np.sort(rng.choice(np.arange(1, 399), 10, replace=False))
     blocked = np.interp(np.arange(400), np.r_[0, keys, 399], np.round(rng.uniform(0, 0.6, keys.size + 2), 2))
     blocked[150:200] = 0.0  # a hold at rest, matching the zero stretches exactly
-    for mode in ("paper", "lively"):
+    for mode in ({"mode": "paper"}, {"mode": "lively"}, {"mode": "lively", "lively": 3}):
         for kwargs in ({}, {"window": 9, "alpha": 0.5}, {"k": 3, "seed": 5}):
             np.testing.assert_array_equal(
-                detail(blocked, references, **kwargs, mode=mode), detail_brute_force(blocked, references, **kwargs, mode=mode)
+                detail(blocked, references, **kwargs, **mode), detail_brute_force(blocked, references, **kwargs, **mode)
             )
 
 

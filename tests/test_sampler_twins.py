@@ -69,16 +69,17 @@ def _twin(rng, curve, how):
     tolerance=st.sampled_from([0.0, 0.01, 0.05, 0.3, 5.0]),
     k=st.sampled_from([1, 1, 2, 4]),
     seeds=st.tuples(st.integers(0, 2**32), st.integers(0, 2**32)),
+    version=st.sampled_from([None, 4, 3]),
     data=st.data(),
 )
 def test_twins_fast_equals_brute_force(blocked, references, how_blocked, how_references, window, alpha, guard, band,
-                                       range_, tolerance, k, seeds, data):
+                                       range_, tolerance, k, seeds, version, data):
     rng = np.random.default_rng(data.draw(st.integers(0, 2**32)))
     blocked_b = _twin(rng, blocked, how_blocked)
     references_b = [_twin(rng, r, how_references) for r in references]
     fast, brute, fast_warn, brute_warn = run_both(
         blocked, blocked_b, references, references_b, window=window, alpha=alpha, guard=guard, band=band,
-        range=range_, couple_tolerance=tolerance, k=k, seed=seeds, channel=("smile_L", "smile_R"),
+        range=range_, couple_tolerance=tolerance, k=k, seed=seeds, lively=version, channel=("smile_L", "smile_R"),
     )
     assert_same(fast, brute)
     assert fast_warn == brute_warn
@@ -95,7 +96,8 @@ def _structured(rng, size):
 @given(
     seed=st.integers(0, 2**32 - 1),
     window=st.sampled_from([5, 15]),
-    options=st.sampled_from([{}, {"guard": 40, "band": 0.05}, {"k": 3}, {"guard": 0, "band": 0.01}, {"couple_tolerance": 0.0}]),
+    options=st.sampled_from([{}, {"lively": 3}, {"guard": 40, "band": 0.05}, {"k": 3}, {"k": 3, "lively": 3},
+                             {"guard": 0, "band": 0.01}, {"couple_tolerance": 0.0}]),
 )
 def test_twins_fast_equals_brute_force_on_long_references(seed, window, options):
     # Thousands of patches, so the coarse and fine blocks and the value band of the joint search run.

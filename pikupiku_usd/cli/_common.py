@@ -63,6 +63,7 @@ _SAMPLER_FLAGS = {
     "guard": dict(type=whole_number, metavar="G"),
     "range": dict(choices=opts.RANGES),
     "band": dict(type=positive_float, metavar="B"),
+    "lively": dict(type=int, choices=opts.LIVELY_VERSIONS),
     "couple_tolerance": dict(type=non_negative_float, metavar="T"),
     "strength": dict(type=unit_interval, metavar="X"),
     "coverage": dict(choices=opts.COVERAGES),

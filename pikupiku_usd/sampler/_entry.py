@@ -52,8 +52,10 @@ _DOC_OPTIONS = """
     lively : {3, 4} or None, optional
         Lively mode's version (None: 4). Version 4 draws the guard's tenure at every
         step, ``G_t = min(G + r_t, T)`` with ``G`` the guard and ``r_t`` uniform in
-        ``0 .. 5 G``, from the channel's generator (docs/algorithm-v4.md); 3 is
-        version 3 exactly."""
+        ``0 .. 12 G``, from the channel's generator (docs/algorithm.md, "Version 4");
+        3 is version 3 exactly. The sampler returns the sampled curve; version 4's
+        finish (drift removal, roughness match) is :func:`roughness_match`, applied
+        by the pipeline."""
 
 _DOC_RAISES = """
     Raises
