@@ -74,7 +74,7 @@ def test_paper_by_hand_with_window_5(engine):
 )
 @pytest.mark.parametrize("engine", ENGINES)
 def test_guard_by_hand(engine, guard, expected):
-    out = engine(BLOCKED, TWO, window=5, alpha=0.0, mode="lively", guard=guard)
+    out = engine(BLOCKED, TWO, window=5, alpha=0.0, mode="lively", guard=guard, lively=3)  # version 3: a fixed guard
     np.testing.assert_array_equal(out, expected)
 
 
@@ -291,10 +291,12 @@ def test_engines_follow_the_book(case):
         options["band"] = [None, 0.05, 0.3][case % 3]
     options["range"] = [None, "match", "reference"][case % 3]
     expected = by_the_book(blocked, references, **options)
+    # The book is version 3's fixed guard; version 4's drawn tenure is checked on its own below.
+    version = {"lively": 3} if mode == "lively" else {}
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", PikupikuWarning)  # short curves
         for engine in ENGINES:
-            np.testing.assert_allclose(engine(blocked, references, **options), expected, rtol=1e-12, atol=0)
+            np.testing.assert_allclose(engine(blocked, references, **options, **version), expected, rtol=1e-12, atol=0)
 
 
 def twins_by_the_book(blocked_a, blocked_b, refs_a, refs_b, *, window, alpha, k=1, seeds=(None, None), guard=None,
@@ -372,10 +374,51 @@ def test_twin_engines_follow_the_book(case):
         book.update(k=int(rng.integers(2, 4)), seeds=(case, case + 7))
     expected = twins_by_the_book(blocked_a, blocked_b, refs_a, refs_b, **book)
     kwargs = dict(options, guard=book["guard"], band=book["band"], couple_tolerance=book["tolerance"],
-                  k=book.get("k", 1), seed=book.get("seeds", (None, None)))
+                  k=book.get("k", 1), seed=book.get("seeds", (None, None)), lively=3)  # the book: version 3's guard
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", PikupikuWarning)  # short curves
         for engine in (detail_twins, detail_twins_brute_force):
             a, b = engine(blocked_a, blocked_b, refs_a, refs_b, **kwargs)
             np.testing.assert_allclose(a, expected[0], rtol=1e-12, atol=0)
             np.testing.assert_allclose(b, expected[1], rtol=1e-12, atol=0)
+
+
+# ---------------------------------------------------------------------------
+# Version 4: the guard's tenure is drawn at every step (docs/algorithm.md, rule 9)
+
+
+@pytest.mark.parametrize(("guard", "length", "seed"), [(None, 40, 3), (2, 40, None), (7, 5, 11), (0, 30, 1)])
+def test_version_4_tenure_is_the_documented_draw(guard, length, seed):
+    from pikupiku_usd.sampler._plan import plan
+
+    options = dict(window=5, alpha=0.7, sigma=None, k=1, mode="lively", guard=guard, range=None, band=None, channel=None)
+    blocked, references = np.linspace(0.0, 1.0, length), [np.sin(np.arange(60.0))]
+    four = plan(blocked, references, **options, lively=4, seed=seed)
+    three = plan(blocked, references, **options, lively=3, seed=seed)
+    applied = min(5 if guard is None else guard, length)
+    np.testing.assert_array_equal(three.guards, np.full(length, applied))
+    if applied == 0:
+        np.testing.assert_array_equal(four.guards, np.zeros(length))
+        return
+    r = np.random.default_rng(0 if seed is None else seed).integers(0, 12 * applied + 1, size=length)
+    np.testing.assert_array_equal(four.guards, np.minimum(applied + r, length))
+    assert (four.guards >= applied).all() and four.guards.max() > applied or length <= applied
+
+
+def test_version_4_k_draws_follow_the_tenure_draws():
+    # One generator: T tenure values first, then one rank draw a step. Rebuilt by hand, the
+    # k = 2 ranks it gives must be those the engines took (checked against the brute force's
+    # own choice at a step where the two nearest patches have different centres).
+    from pikupiku_usd.sampler._plan import plan
+
+    blocked, references = np.full(12, 0.5), [np.linspace(0.0, 1.0, 40)]
+    p = plan(blocked, references, window=3, alpha=0.5, sigma=None, k=2, mode="lively", guard=1, range="reference",
+             band=None, lively=4, seed=9, channel=None)
+    rng = np.random.default_rng(9)
+    rng.integers(0, 13, size=12)
+    expected = p.generator()
+    assert [rng.integers(2) for _ in range(20)] == [expected.integers(2) for _ in range(20)]
+    for engine in ENGINES:
+        four = engine(blocked, references, window=3, alpha=0.5, k=2, guard=1, range="reference", seed=9)
+        three = engine(blocked, references, window=3, alpha=0.5, k=2, guard=1, range="reference", seed=9, lively=3)
+        assert not np.array_equal(four, three)

@@ -78,7 +78,8 @@ def _draw_tenure(rng: np.random.Generator, base: int, length: int) -> np.ndarray
 def tenure(seed, lively: int | None, guard: int, length: int) -> tuple[np.ndarray, int]:
     """``(G_t for every step, how many values were drawn)`` of a lively channel whose guard (as applied) is ``guard``.
 
-    Version 3: ``G_t = guard``, nothing drawn. Version 4 with ``guard > 0``: ``G_t = min(guard + r_t, T)``,
+    Version 3: ``G_t = guard``, nothing drawn. Version 4 with ``guard > 0``: ``G_t = min(guard + r_t, T)``
+    (``guard`` already at most ``T``),
     ``r_t`` from ``numpy.random.default_rng(seed)`` (seed None: 0) by :func:`_draw_tenure`.
     """
     if lively != 4 or guard == 0:
@@ -264,10 +265,10 @@ def plan(blocked, references, *, window, alpha, sigma, k, mode, guard, range, ba
     g = gaussian_falloff(window, float(window) / SIGMA_DIVISOR if sigma is None else float(sigma))
     left = np.arange(window) < (window - 1) // 2
     weights = np.where(left, alpha * g, (1.0 - alpha) * g)
-    guard = (window if guard is None else int(guard)) if mode == "lively" else 0
     # The guarded steps go back at most to step 0: a longer guard is the same guard.
+    guard = min((window if guard is None else int(guard)) if mode == "lively" else 0, length)
     guards, tenure_draws = tenure(seed, lively, guard, length)
-    return Plan(channel, mode, curve, usable, window, weights, g, k, seed, min(guard, length), band, lively,
+    return Plan(channel, mode, curve, usable, window, weights, g, k, seed, guard, band, lively,
                 guards, tenure_draws, scale, tuple(notes), False)
 
 
