@@ -16,16 +16,16 @@ import dataclasses
 from dataclasses import dataclass, field
 from typing import Any, Mapping
 
-#: Divisor of the default Gaussian width: ``sigma = window / 6.4`` (ALGORITHM.md).
+#: Divisor of the default Gaussian width: ``sigma = window / 6.4`` (docs/algorithm.md).
 SIGMA_DIVISOR = 6.4
 
-#: The sampler's modes: ``lively`` (ALGORITHM.md, "Lively mode") and the paper's four steps.
+#: The sampler's modes: ``lively`` (docs/algorithm.md, "Lively mode") and the paper's four steps.
 MODES = ("lively", "paper")
 #: ``range`` values: scale the reference up to the blocked curve, or use it as recorded.
 RANGES = ("match", "reference")
 #: The default of ``range`` in each mode.
 RANGE_BY_MODE = {"lively": "match", "paper": "reference"}
-#: Versions of lively mode's rules: 3 (ALGORITHM.md rules 1-8) and 4 (adds the randomised guard tenure and the
+#: Versions of lively mode's rules: 3 (docs/algorithm.md rules 1-8) and 4 (adds the randomised guard tenure and the
 #: drift removal and roughness match, docs/algorithm.md); ``lively: 3`` gives version 3's output bit for bit.
 LIVELY_VERSIONS = (3, 4)
 #: The default version of lively mode's rules.
@@ -107,7 +107,7 @@ class SamplerOptions:
 
 @dataclass(frozen=True, kw_only=True)
 class ChannelPolicy:
-    """What the pipeline decides for one channel around the sampler's output (ALGORITHM.md rules 6-8)."""
+    """What the pipeline decides for one channel around the sampler's output (docs/algorithm.md rules 6-8)."""
 
     strength: float = _option(1.0, "blend of the result: 1 the detailed curve, 0 the blocked curve")
     coverage: str = _option("skip", "skip: leave a channel the references do not move (or need scaled > 3x) as blocked; detail: detail it anyway")

@@ -1,4 +1,4 @@
-"""Tests of pikupiku_usd.sampler: the contract of ALGORITHM.md, fast == brute force."""
+"""Tests of pikupiku_usd.sampler: the contract of docs/algorithm.md, fast == brute force."""
 
 from __future__ import annotations
 
@@ -53,7 +53,7 @@ bands = st.one_of(st.none(), st.sampled_from([1e-9, 0.001, 0.05, 0.3]), st.float
 ranges = st.sampled_from([None, "match", "reference"])
 # Lively mode's versions: None (the default, 4), 4 and 3.
 versions = st.sampled_from([None, 4, 3])
-# Both modes, with every lively option (ALGORITHM.md, "Lively mode"; version 4's tenure).
+# Both modes, with every lively option (docs/algorithm.md, "Lively mode"; version 4's tenure).
 modes = st.one_of(
     st.fixed_dictionaries({"mode": st.just("paper"), "range": ranges}),
     st.fixed_dictionaries({"mode": st.just("lively"), "guard": guards, "band": bands, "range": ranges, "lively": versions}),
