@@ -17,6 +17,13 @@ synthesized left part, ``1 - alpha`` on the blocked right part) to the window ar
 * Twins (:func:`detail_twins`, rule 7): two lively channels, left and right, share
   one patch position at the steps where their blocking agrees.
 
+* Version 4 (``lively=4``, the default; ``lively=3`` is version 3 exactly): the guard's
+  tenure is drawn at every step, ``G_t = min(G + r_t, T)`` with ``r_t`` uniform in
+  ``0 .. 12 G`` from the channel's generator (one vector draw before any ``k`` draw; twins:
+  the left twin's, for both). After sampling, :func:`roughness_match` removes the detail's
+  slow drift and smooths it just enough to bring its hold jerk to the take's; the pipeline
+  applies it, per channel, before the strength blend.
+
 Which channels are detailed at all (coverage, the trace guard, which twins pair) is
 the pipeline's policy, not the sampler's.
 
@@ -32,8 +39,9 @@ order) ranks the candidates by ``(distance, r, p)`` (a stable sort of the distan
 in patch order), keeps the first ``k_eff = min(k, number of candidates)``, and
 takes the one at rank ``rng.integers(k_eff)``, one scalar draw per choice from a
 single ``numpy.random.default_rng(seed)`` made for the channel (a joint twin step
-draws once, from the left twin's). With ``k == 1`` nothing is drawn and ``seed`` is
-unused.
+draws once, from the left twin's); in version 4 those draws follow the channel's ``T``
+tenure values. With ``k == 1`` no rank is drawn, and in paper mode and version 3
+``seed`` is then unused (version 4: ``seed`` None is 0).
 """
 
 from __future__ import annotations
