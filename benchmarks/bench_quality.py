@@ -11,10 +11,11 @@ map's ``references:``:
 
 and prints four tables:
 
-1. **Takes** (docs/algorithm.md, version 3 and rule 8): per reference, with the defaults (version 3
-   and the fallback to the built-in take), with ``fallback: none`` (version 3) and with the safety
-   off (``couple: none``, ``coverage: detail``, ``max_trace: none``: version 2 but for the level
-   match where a take's p1 > 0), the channels detailed from the take / from the built-in take /
+1. **Takes** (docs/algorithm.md, versions 3 and 4, rule 8): per reference, with the defaults
+   (version 4 and the fallback to the built-in take), with ``lively: 3`` (version 3 and the
+   fallback), with ``fallback: none`` (version 4) and with version 3's safety off (``lively: 3``,
+   ``couple: none``, ``coverage: detail``, ``max_trace: none``: version 2 but for the level match
+   where a take's p1 > 0), the channels detailed from the take / from the built-in take /
    left as blocked, the trace error ``RMS(s - b) / max(range, 0.1)`` mean and worst over every
    channel considered (a channel left as blocked counts 0), the channels off by more than 0.3, the
    frozen hold frames (mean over the detailed channels; the reference's own beside it), the hold
@@ -22,7 +23,7 @@ and prints four tables:
    (:mod:`pikupiku_usd.quality`: mean and worst over every hold run of 60 frames or more, and how
    many runs score above 0.7) and the twins' step correlation (mean over the pairs both detailed,
    from one source or two; the reference's own beside it, where the pair has one).
-2. **Long holds**: the same columns, with the defaults, on a shot built here
+2. **Long holds**: the same columns, with the defaults (version 4) and with ``lively: 3``, on a shot built here
    (:func:`long_hold_shot`: 30 seconds, every channel holding 9 seconds at a low, a middle and a
    high level in turn, two left/right twin pairs), where the sampler must reuse its material;
    then each reference's own periodicity (:func:`own_loops`), for comparison.
@@ -65,8 +66,10 @@ SAMPLE = REPO / "sample_assets" / "blocked_emotions.usda"
 MAP = REPO / "sample_assets" / "facs_map.yaml"
 SAMPLE_TAKE = "llf_alexdjulin_alex_rom_3.csv"
 
-#: Version 3: no fallback to the built-in take (docs/algorithm.md rule 8).
-VERSION_3 = {"fallback": "none"}
+#: Version 3 exactly (docs/algorithm.md, version 4 is the default).
+VERSION_3 = {"lively": 3}
+#: No fallback to the built-in take (docs/algorithm.md rule 8).
+NO_FALLBACK = {"fallback": "none"}
 #: Version 3's safety off: every channel detailed, each alone, never restored (so nothing to fall back for).
 SAFETY_OFF = {"couple": "none", "coverage": "detail", "max_trace": "none", "fallback": "none"}
 #: Every channel detailed (the modes table), twins as the mode has them.
@@ -389,16 +392,18 @@ def main(argv: list[str] | None = None) -> int:
     print("reference's, median over the channels; loops: periodicity over every hold run of 60 frames or more")
     print(TAKES_HEADER)
     for label, files in takes:
-        print(takes_row(label, "3 + fallback (default)", detail_sample(files, {})))
-        print(takes_row(label, "3 (fallback none)", detail_sample(files, VERSION_3)))
-        print(takes_row(label, "safety off", detail_sample(files, SAFETY_OFF)))
+        print(takes_row(label, "4 (default)", detail_sample(files, {})))
+        print(takes_row(label, "3", detail_sample(files, VERSION_3)))
+        print(takes_row(label, "4, fallback none", detail_sample(files, NO_FALLBACK)))
+        print(takes_row(label, "3, safety off", detail_sample(files, {**SAFETY_OFF, **VERSION_3})))
 
     shot = long_hold_shot()[0]
     print(f"\nLong holds: {len(shot.channels)} channels over {shot.frame_count / shot.fps:.0f} s, each holding "
           f"{LONG_HOLD / LONG_FPS:.0f} s at three levels in turn (two twin pairs); the defaults; columns as above")
     print(TAKES_HEADER)
     for label, files in takes:
-        print(takes_row(label, "defaults", detail_sample(files, {}, shot=long_hold_shot)))
+        print(takes_row(label, "4 (default)", detail_sample(files, {}, shot=long_hold_shot)))
+        print(takes_row(label, "3", detail_sample(files, VERSION_3, shot=long_hold_shot)))
     print(f"\nThe references' own loops: periodicity of {OWN_WINDOW}-frame windows of the curves the sample's channels "
           "draw on, mean / worst (windows > 0.7)")
     for label, files in takes:
