@@ -399,7 +399,8 @@ def main(argv: list[str] | None = None) -> int:
 
     shot = long_hold_shot()[0]
     print(f"\nLong holds: {len(shot.channels)} channels over {shot.frame_count / shot.fps:.0f} s, each holding "
-          f"{LONG_HOLD / LONG_FPS:.0f} s at three levels in turn (two twin pairs); the defaults; columns as above")
+          f"{LONG_HOLD / LONG_FPS:.0f} s at three levels in turn (two twin pairs); version 4 (the default) and 3; "
+          "columns as above")
     print(TAKES_HEADER)
     for label, files in takes:
         print(takes_row(label, "4 (default)", detail_sample(files, {}, shot=long_hold_shot)))
