@@ -88,7 +88,7 @@ def run(scene, *flags, name="out"):
 
 
 def test_a_channel_the_take_does_not_move_is_left_as_blocked_and_named(scene, capsys):
-    code, out, report = run(scene, "--fallback", "none")  # version 3: rule 8 (the built-in take) off
+    code, out, report = run(scene, "--fallback", "none")  # rule 8 (the built-in take) off
     err = capsys.readouterr().err
     assert code == 0
     (blocked,), (detailed,) = formats.read(scene / "blocked.usda"), formats.read(out)

@@ -35,7 +35,7 @@ from pikupiku_usd.mapping import load_map
 from pikupiku_usd.options import SamplerOptions
 from pikupiku_usd.pipeline import RunOptions, channel_seed, detail_animations
 from pikupiku_usd.reference import load_reference
-from pikupiku_usd.sampler import detail_brute_force, detail_twins_brute_force, level_match
+from pikupiku_usd.sampler import detail_brute_force, detail_twins_brute_force, level_match, roughness_match
 
 from reference_builders import llf_lines, openface_lines, timecode, write
 from test_reference_builtin import SAMPLE_TAKE
@@ -124,9 +124,10 @@ def trace(blocked: np.ndarray, detailed: np.ndarray) -> float:
     return float(np.sqrt(np.mean((detailed - blocked) ** 2)) / max(blocked.max() - blocked.min(), MIN_RANGE))
 
 
-def rules_5_to_7(blocked: dict, curves: dict, names, max_trace: dict) -> dict:
-    """One pass: coverage, the pairs in PAIRS both covered as twins, the others alone, then the trace guard."""
-    options = SamplerOptions(window=9, alpha=0.7, k=2).as_kwargs()
+def rules_5_to_7(blocked: dict, curves: dict, names, max_trace: dict, version: int) -> dict:
+    """One pass: coverage, the pairs in PAIRS both covered as twins, the others alone, version 4's finish
+    (rules 10 and 11), then the trace guard."""
+    options = SamplerOptions(window=9, alpha=0.7, k=2, lively=version).as_kwargs()
     seed = {c: channel_seed(0, ANIM, c) for c in names}
     todo = [c for c in names if curves.get(c) and covered(blocked[c], curves[c])]
     out = {}
@@ -137,10 +138,12 @@ def rules_5_to_7(blocked: dict, curves: dict, names, max_trace: dict) -> dict:
     for c in todo:
         if c not in out:
             out[c] = detail_brute_force(blocked[c], curves[c], **(options | {"seed": seed[c]}))
+    if version == 4:
+        out = {c: roughness_match(blocked[c], s, curves[c], FPS).curve for c, s in out.items()}
     return {c: s for c, s in out.items() if trace(blocked[c], s) <= max_trace.get(c, MAX_TRACE)}
 
 
-def expected(scene, *, fallback: bool) -> tuple[np.ndarray, dict[str, str]]:
+def expected(scene, *, fallback: bool, version: int = 4) -> tuple[np.ndarray, dict[str, str]]:
     """The output's weights by the definition, and each detailed channel's source."""
     (anim,) = formats.read(scene / "blocked.usda")
     blocked = {c: anim.channel(c) for c in CHANNELS}
@@ -149,9 +152,9 @@ def expected(scene, *, fallback: bool) -> tuple[np.ndarray, dict[str, str]]:
     own = {c: take.get(c, []) for c in CHANNELS} | {"myShape": openface["AU14"]}
     built_in = load_reference(SAMPLE_TAKE, fps=FPS)  # by name only: the take has no AU curves
     max_trace = {"eyeBlinkLeft": 0.001}
-    first = rules_5_to_7(blocked, own, [c for c in CHANNELS if own[c]], max_trace)
+    first = rules_5_to_7(blocked, own, [c for c in CHANNELS if own[c]], max_trace, version)
     left = [c for c in CHANNELS if own[c] and c not in first]
-    second = rules_5_to_7(blocked, {c: built_in.get(c, []) for c in left}, left, max_trace) if fallback else {}
+    second = rules_5_to_7(blocked, {c: built_in.get(c, []) for c in left}, left, max_trace, version) if fallback else {}
     weights = np.array(anim.weights, copy=True)
     for c, s in (first | second).items():
         weights[:, CHANNELS.index(c)] = s
@@ -169,9 +172,10 @@ def detailed(scene, **sampler) -> object:
 # The output is the definition's
 
 
-def test_the_output_is_rule_8s_definition(scene):
-    weights, sources = expected(scene, fallback=True)
-    done = detailed(scene)
+@pytest.mark.parametrize("version", [4, 3])
+def test_the_output_is_rule_8s_definition(scene, version):
+    weights, sources = expected(scene, fallback=True, version=version)
+    done = detailed(scene) if version == 4 else detailed(scene, lively=3)
     np.testing.assert_array_equal(done.animations[0].weights, weights)
     assert {r.channel: r.source for r in done.results} == sources
     # the hand cases: both twins left, one, neither; coverage and the trace guard again; no data, no fallback
@@ -206,7 +210,7 @@ def test_twins_left_together_are_coupled_against_the_built_in_take_and_a_twin_le
     assert not np.array_equal(a["mouthSmileLeft"], results["mouthSmileLeft"].detailed)
 
 
-def test_fallback_none_is_version_3(scene):
+def test_fallback_none_is_rules_5_to_7_alone(scene):
     weights, sources = expected(scene, fallback=False)
     none = detailed(scene, fallback="none")
     np.testing.assert_array_equal(none.animations[0].weights, weights)
@@ -309,7 +313,7 @@ def test_the_sample_with_another_take_alone_is_filled_from_it_or_the_built_in_ta
     text = (SAMPLES / "facs_map.yaml").read_text()
     (tmp_path / "map.yaml").write_text(text.replace("  - reference/llf_alexdjulin_alex_rom_3.csv", f"  - {json.dumps(str(path))}"))
     outputs = {}
-    for name, flags in (("default", ()), ("v3", ("--fallback", "none"))):
+    for name, flags in (("default", ()), ("v3", ("--fallback", "none")), ("lively3", ("--lively", "3"))):
         out, report = tmp_path / f"{name}.usda", tmp_path / f"{name}.json"
         code = main([str(SAMPLES / "blocked_emotions.usda"), str(out), "--map", str(tmp_path / "map.yaml"),
                      "--report", str(report), *flags])
@@ -330,15 +334,23 @@ def test_the_sample_with_another_take_alone_is_filled_from_it_or_the_built_in_ta
             before, after = b.channel(c), d.channel(c)
             error = np.sqrt(np.mean((after - before) ** 2)) / max(before.max() - before.min(), 0.1)
             assert error <= 0.15 + 1e-6, (b.name, c, error)  # none off by more than 0.15
-            curves = (own_curves if sources[(b.name, c)] == "built-in" else take_curves)[c]
-            assert made_of(after, before, curves), (b.name, c, sources[(b.name, c)])
+    # version 3 copies values: each of its channels is made of the values of the curves it was detailed from
+    # (version 4 smooths the detail, rules 10 and 11)
+    three, three_report, _ = outputs["lively3"]
+    assert [u for u in three_report["untouched"] if u["reason"] in rule_6] == []
+    three_sources = {(c["animation"], c["channel"]): c["source"] for c in three_report["channels"]}
+    for b, d in zip(blocked, three):
+        for (name, c), source in three_sources.items():
+            if name == b.name:
+                curves = (own_curves if source == "built-in" else take_curves)[c]
+                assert made_of(d.channel(c), b.channel(c), curves), (b.name, c, source)
     # every channel from the built-in take named, on one line
     (line,) = [ln for ln in err.splitlines() if ln.startswith("Filled from the built-in take: ")]
     named = line.split(" leave as blocked (", 1)[1].split("); ", 1)[0].split(", ")
     from pikupiku_usd.model import short_name
 
     assert named == [f"{short_name(a)}:{c}" for a, c in built_in]
-    # --fallback none: version 3, which leaves exactly those as blocked and details the others alike, bit for bit
+    # --fallback none: rules 5-7 alone, which leave exactly those as blocked and details the others alike, bit for bit
     assert {(u["animation"], u["channel"]) for u in v3_report["untouched"] if u["reason"] in rule_6} == set(built_in)
     assert {c["source"] for c in v3_report["channels"]} == {"references"} and "Filled from" not in v3_err
     for b, d, o in zip(blocked, detailed, v3):

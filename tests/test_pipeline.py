@@ -46,13 +46,17 @@ def test_detail_file_details_mapped_channels_only(scene):
     assert np.abs(out[:, 0] - blocked[:, 0]).max() > 0.01
     assert np.abs(out[:, 1] - blocked[:, 1]).max() > 0.01
     np.testing.assert_array_equal(out[:, 2], blocked[:, 2])
-    # the sampler copies reference values: every detailed frame is a reference value (/5, resampled on
-    # the same grid), brought to the blocked levels (docs/algorithm.md rule 5)
+    # version 3's sampler copies reference values: every detailed frame is a reference value (/5,
+    # resampled on the same grid), brought to the blocked levels (docs/algorithm.md rule 5); version 4
+    # (the default) then smooths the detail (rules 10 and 11), so this holds for lively: 3 only
+    detail_file(src, tmp_path / "out3.usda", facs_map, RunOptions(sampler={"lively": 3}))
+    out3 = weights_of(tmp_path / "out3.usda")
+    assert np.abs(out3 - out).max() > 1e-3
     ref = np.loadtxt(tmp_path / "ref.csv", delimiter=",", skiprows=1)
     for col, au_col in ((0, 6), (1, 5)):
         raw = ref[:, au_col] / 5
         allowed = level_match(blocked[:, col], [raw]).apply(raw)
-        assert np.abs(out[:, col][:, None] - allowed[None, :]).min(axis=1).max() < 1e-6  # float32 in the file
+        assert np.abs(out3[:, col][:, None] - allowed[None, :]).min(axis=1).max() < 1e-6  # float32 in the file
     assert {(r.channel, r.action_unit) for r in summary.results} == {("jawOpen", "AU26"), ("mouthSmileLeft", "AU12")}
     assert {u.channel: u.reason for u in summary.untouched} == {"eyeBlinkLeft": "null in map"}
     smile = next(r for r in summary.results if r.channel == "mouthSmileLeft")
@@ -225,8 +229,12 @@ def test_full_strength_gives_the_sampler_output_exactly(scene, monkeypatch):
         return outputs
 
     monkeypatch.setattr(sampler, "detail_many", recording)
-    results = detail_animations([anim], facs_map, RunOptions()).results
-    assert len(results) == len(outputs) == 2
-    for result, out in zip(results, outputs):
-        assert result.strength == 1.0
-        np.testing.assert_array_equal(result.detailed, out)
+    for version in (3, 4):
+        outputs.clear()
+        results = detail_animations([anim], facs_map, RunOptions(sampler={"lively": version})).results
+        assert len(results) == len(outputs) == 2
+        for result, out in zip(results, outputs):
+            assert result.strength == 1.0
+            if version == 4:  # the sampler's output finished by rules 10 and 11
+                out = sampler.roughness_match(result.blocked, out, result.references, anim.fps).curve
+            np.testing.assert_array_equal(result.detailed, out)

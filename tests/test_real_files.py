@@ -250,7 +250,9 @@ def run_case(case: Case, refdata: Path, folder: Path, *, output: str | None = No
 #: Version 3's safety off (docs/algorithm.md rule 6): every mapped channel the animator moved is detailed.
 UNGUARDED = ("--coverage", "detail", "--max-trace", "none")
 #: Version 3: no fallback to the built-in take (rule 8).
-VERSION_3 = ("--fallback", "none")
+NO_FALLBACK = ("--fallback", "none")
+#: Version 3 exactly (version 4, the default, smooths the detail after sampling: its values are not copies).
+LIVELY_3 = ("--lively", "3")
 
 
 @pytest.fixture(scope="module")
@@ -258,11 +260,12 @@ def runs(refdata, tmp_path_factory):
     """One CLI run per case (and one with rule 6 off, one without rule 8), shared by the checks below."""
     done: dict[tuple[str, bool], Run] = {}
 
-    def get(case: Case, unguarded: bool = False, fallback: bool = True) -> Run:
-        key = (case.id, unguarded, fallback)
+    def get(case: Case, unguarded: bool = False, fallback: bool = True, version: int = 4) -> Run:
+        key = (case.id, unguarded, fallback, version)
         if key not in done:
-            folder = tmp_path_factory.mktemp(case.id + ("-unguarded" if unguarded else "") + ("" if fallback else "-v3"))
-            extra = (UNGUARDED if unguarded else ()) + (() if fallback else VERSION_3)
+            folder = tmp_path_factory.mktemp(case.id + ("-unguarded" if unguarded else "") + ("" if fallback else "-nofallback")
+                                             + ("" if version == 4 else f"-v{version}"))
+            extra = (UNGUARDED if unguarded else ()) + (() if fallback else NO_FALLBACK) + (() if version == 4 else LIVELY_3)
             done[key] = run_case(case, refdata, folder, extra=extra)
         return done[key]
 
@@ -428,7 +431,8 @@ def test_no_detailed_channel_strays_from_its_blocking(case, runs):
 
 @pytest.mark.parametrize("case", CASES, ids=ids)
 def test_detailed_channels_are_made_of_reference_values(case, runs, refdata):
-    run = runs(case, unguarded=True)  # every mapped channel the animator moved is detailed
+    # every mapped channel the animator moved is detailed; version 3 copies reference values
+    run = runs(case, unguarded=True, version=3)
     assert run.code == 0 and not run.left_as_blocked, run.stderr
     changed = 0
     for a, b in zip(run.read_input(), run.read_output()):
@@ -586,9 +590,9 @@ def test_inspect_json_with_the_map_of_a_real_file(case, refdata, tmp_path, runs)
     assert list(rows) == entry["channels"]
     (anim,) = formats.read(src)
     # inspect says before the run what rule 6's coverage check will leave as blocked (the trace
-    # guard is known only after it), with version 3's rules (--fallback none) ...
-    run, version_3 = runs(case), runs(case, fallback=False)
-    uncovered = {c: why for (_, c), why in version_3.left_as_blocked.items() if why in ("still", "scale")}
+    # guard is known only after it), without rule 8 (--fallback none) ...
+    run, no_fallback = runs(case), runs(case, fallback=False)
+    uncovered = {c: why for (_, c), why in no_fallback.left_as_blocked.items() if why in ("still", "scale")}
     assert {c: r["reason"] for c, r in rows.items() if r["reason"] in ("still", "scale")} == uncovered
     # ... and which of those the built-in take will cover (rule 8): every one the run filled, and
     # any other only where the built-in detail then strayed (the trace guard)
