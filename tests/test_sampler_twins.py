@@ -188,7 +188,7 @@ def test_joint_guard_holds_what_either_twin_copied_by_hand(engine):
     # (0.3 each), the lower index wins: patch 0 (A 0.50, B 0.20). t = 2: patch 0 is
     # guarded, patch 1 is not: 0.45 again.
     blocked = np.full(3, 0.5)
-    a, b = engine(blocked, blocked, [REF_A[1:6]], [REF_B[1:6]], **{**HAND, "window": 3, "guard": 1})
+    a, b = engine(blocked, blocked, [REF_A[1:6]], [REF_B[1:6]], **{**HAND, "window": 3, "guard": 1, "lively": 3})  # rule 2's fixed guard
     # window 3 over 5 frames: patches 0, 1, 2 have centres at frames 1, 2, 3 of the cut
     # references, that is REF[2], REF[3], REF[4].
     np.testing.assert_array_equal(a, [0.45, 0.50, 0.45])

@@ -44,7 +44,7 @@ class Plan:
     band: float | None  # lively: None off
     lively: int | None  # lively mode's version (3 or 4); None in paper mode
     guards: np.ndarray  # (T,) int64 lively: the guard's tenure G_t at each step (version 3: all ``guard``)
-    tenure_draws: int  # the guard G whose tenure this channel's generator drew (T values) before any k draw; 0: none drawn
+    tenure_guard: int  # the G whose T tenure values this channel's generator drew before any k draw (0: none drawn)
     scale: float  # the level-match scale c applied to the references (1: unchanged)
     warnings: tuple[str, ...]
     unchanged: bool  # curve too short for any window: returned as it is
@@ -60,8 +60,8 @@ class Plan:
         """
         seed = 0 if self.seed is None and self.lively == 4 else self.seed
         rng = np.random.default_rng(seed)
-        if self.tenure_draws:
-            _draw_tenure(rng, self.tenure_draws, self.guards.size)
+        if self.tenure_guard:
+            _draw_tenure(rng, self.tenure_guard, self.guards.size)
         return rng
 
     def paper_weights(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -76,11 +76,11 @@ def _draw_tenure(rng: np.random.Generator, base: int, length: int) -> np.ndarray
 
 
 def tenure(seed, lively: int | None, guard: int, length: int) -> tuple[np.ndarray, int]:
-    """``(G_t for every step, how many values were drawn)`` of a lively channel whose guard (as applied) is ``guard``.
+    """``(G_t for every step, the G the draws used or 0)`` of a lively channel whose guard (as applied, at most T) is ``guard``.
 
-    Version 3: ``G_t = guard``, nothing drawn. Version 4 with ``guard > 0``: ``G_t = min(guard + r_t, T)``
-    (``guard`` already at most ``T``),
-    ``r_t`` from ``numpy.random.default_rng(seed)`` (seed None: 0) by :func:`_draw_tenure`.
+    Version 3: ``G_t = guard``, nothing drawn. Version 4 with ``guard > 0``: ``G_t = min(guard + r_t, T)``,
+    ``r_t`` from ``numpy.random.default_rng(seed)`` (seed None: 0) by :func:`_draw_tenure`
+    (docs/algorithm.md, rule 9).
     """
     if lively != 4 or guard == 0:
         return np.full(length, min(guard, length), np.int64), 0
@@ -267,9 +267,9 @@ def plan(blocked, references, *, window, alpha, sigma, k, mode, guard, range, ba
     weights = np.where(left, alpha * g, (1.0 - alpha) * g)
     # The guarded steps go back at most to step 0: a longer guard is the same guard.
     guard = min((window if guard is None else int(guard)) if mode == "lively" else 0, length)
-    guards, tenure_draws = tenure(seed, lively, guard, length)
+    guards, tenure_guard = tenure(seed, lively, guard, length)
     return Plan(channel, mode, curve, usable, window, weights, g, k, seed, guard, band, lively,
-                guards, tenure_draws, scale, tuple(notes), False)
+                guards, tenure_guard, scale, tuple(notes), False)
 
 
 @dataclass(frozen=True)
@@ -322,7 +322,7 @@ def plan_twins(blocked_a, blocked_b, references_a, references_b, *, couple_toler
             "expected the same number (twins are channels of one animation)"
         )
     # One tenure a step for the pair, drawn from A's generator; B's is not advanced by it.
-    b = dataclasses.replace(b, guards=a.guards, tenure_draws=0)
+    b = dataclasses.replace(b, guards=a.guards, tenure_guard=0)
     lengths_a = [np.asarray(r).size for r in references_a]
     lengths_b = [np.asarray(r).size for r in references_b]
     if lengths_a != lengths_b:
