@@ -1,4 +1,6 @@
-"""One pass of the detail over channels with their reference curves: coverage -> twins -> sample -> blend -> trace guard.
+"""One pass of the detail over channels with their reference curves: coverage -> twins -> sample -> finish -> blend -> trace guard.
+
+The finish is lively version 4's rules 10 and 11 (:func:`pikupiku_usd.sampler.roughness_match`), per channel.
 
 A run makes this pass once against its own references and, for what docs/algorithm.md rule 6
 left as blocked, once more against the built-in take alone (rule 8, :mod:`.channels`): the
