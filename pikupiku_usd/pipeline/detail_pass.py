@@ -1,4 +1,6 @@
-"""One pass of the detail over channels with their reference curves: coverage -> twins -> sample -> blend -> trace guard.
+"""One pass of the detail over channels with their reference curves: coverage -> twins -> sample -> finish -> blend -> trace guard.
+
+The finish is lively version 4's rules 10 and 11 (:func:`pikupiku_usd.sampler.roughness_match`), per channel.
 
 A run makes this pass once against its own references and, for what docs/algorithm.md rule 6
 left as blocked, once more against the built-in take alone (rule 8, :mod:`.channels`): the
@@ -165,6 +167,8 @@ def detail_pass(
         # This form gives strength 1 the sampler's output and 0 the blocked curve exactly
         # (blocked + s * (out - blocked) is off by an ulp at s = 1).
         strength = ch.policy.strength
+        if ch.options.effective(ch.blocked.size).lively == 4:  # version 4: the roughness match, before the blend
+            out = sampler.roughness_match(ch.blocked, out, ch.references, anim.fps).curve
         final = (1.0 - strength) * ch.blocked + strength * np.asarray(out, dtype=np.float64)
         error = strays(ch.blocked, final, ch.policy)
         if error is not None:  # restored: the weights stay as blocked
