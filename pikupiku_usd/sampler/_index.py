@@ -14,6 +14,8 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
+from pikupiku_usd.sampler._engine import kernels
+
 # Block sizes of the levels of lower bounds in the compiled search. Any
 # positive sizes give the same result; these were tuned on the benchmark.
 SPANS = (256, 16)  # coarse, fine; coarse a multiple of fine
@@ -159,9 +161,10 @@ def _sort_into(values, among, beside, order, ordered, carried) -> None:
     """
     shift = max(1, int(among[-1]).bit_length()) if among.size else 1
     if shift <= 40:
-        keys = _keys(values, among, shift)
+        engine = kernels()
+        keys = engine.keys(values, among, shift)
         keys.sort()
-        if _unpack(keys, values, beside, shift, order, ordered, carried, 8 * among.size):
+        if engine.unpack(keys, values, beside, shift, order, ordered, carried, 8 * among.size):
             return
     # Many near-equal values far apart (or positions past 2**40): no shortcut.
     order[:] = among[np.argsort(values[among], kind="stable")]
@@ -230,13 +233,14 @@ def build(ref: np.ndarray, valid: np.ndarray, window: int, weights: np.ndarray, 
     span_coarse, span_fine = SPANS
     n_starts = valid.size
     patches = np.flatnonzero(valid)
-    sums = part_sums(ref, n_starts, weights, (window - 1) // 2)
+    engine = kernels()
+    sums = engine.part_sums(ref, n_starts, weights, (window - 1) // 2)
     if ref.shape[0] == 2:  # twins: the pair's sums too, for joint steps
         sums = np.concatenate([sums, sums[:1] + sums[1:]])
-    lo, hi = block_envelopes(ref, n_starts, window, span_fine)
+    lo, hi = engine.block_envelopes(ref, n_starts, window, span_fine)
     by_sum, sorted_sums = _by_sums(sums, patches)
     return Index(
-        *coarser_envelopes(lo, hi, span_coarse // span_fine),
+        *engine.coarser_envelopes(lo, hi, span_coarse // span_fine),
         lo,
         hi,
         span_coarse,
@@ -249,5 +253,6 @@ def build(ref: np.ndarray, valid: np.ndarray, window: int, weights: np.ndarray, 
     )
 
 
-#: The index's compiled functions that are called from Python (what numba's cache must hold).
+#: The index's compiled functions that are called from Python (what numba's cache must hold; the C
+#: engine's are these names, :data:`pikupiku_usd.sampler._engine.KERNELS`).
 ENTRY_KERNELS = (part_sums, block_envelopes, coarser_envelopes, _keys, _unpack)

@@ -21,6 +21,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
+from pikupiku_usd.sampler._engine import kernels
 from pikupiku_usd.sampler._plan import Plan, TwinPlan, joint_steps, lively_step_weights
 from pikupiku_usd.sampler._index import ENTRY_KERNELS as INDEX_KERNELS, Index, build, by_value
 from pikupiku_usd.sampler._search import BAND_SHARE, Rule, excluded, kind_terms, search, search_listed
@@ -278,7 +279,8 @@ def twins(ref, valid, blocked, joint, terms, env, centres, guard, band, k, rng_a
             _step(ref, valid, blocked, terms, env, centres, guard, band, k, rng_b, draw, scratch, out, best_d, best_i, t, 1, 2)
 
 
-#: The compiled functions a run calls from Python (what numba's cache must hold).
+#: The compiled functions a run calls from Python (what numba's cache must hold; the C engine,
+#: ``_ckernel.c``, has them by the names in :data:`pikupiku_usd.sampler._engine.KERNELS`).
 ENTRY_KERNELS = (paper, lively, twins, *INDEX_KERNELS)
 
 
@@ -319,7 +321,7 @@ def run(plan: Plan) -> np.ndarray:
         draws = np.array([rng.integers(k) for _ in range(n_choices)], dtype=np.int64)
     rule = Rule(np.full(ref.shape, _NEVER, np.int64), _NO_GUARD, plan.half, np.zeros(1), np.inf)
     terms = kind_terms(np.vstack(plan.paper_weights()))
-    return paper(ref, valid, plan.blocked, terms, env, rule, draws, k, _scratch(env))
+    return kernels().paper(ref, valid, plan.blocked, terms, env, rule, draws, k, _scratch(env))
 
 
 def run_twins(plan: TwinPlan) -> tuple[np.ndarray, np.ndarray]:
@@ -359,9 +361,10 @@ def _run_lively(plans: tuple[Plan, ...], ref: np.ndarray, valid: np.ndarray, env
     # With k == 1 no generator is used (nor made from the seed); the kernel needs one of the type.
     rngs = [np.random.default_rng(p.seed if p.k > 1 else 0) for p in plans]
     draw = first.k > 1
+    engine = kernels()
     if joint is None:
-        lively(ref, valid, blocked, terms, env, centres, first.guard, band, k, rngs[0], draw, _scratch(env), out)
+        engine.lively(ref, valid, blocked, terms, env, centres, first.guard, band, k, rngs[0], draw, _scratch(env), out)
     else:
-        twins(ref, valid, blocked, joint, terms, env, centres, first.guard, band, k, rngs[0], rngs[1], draw,
+        engine.twins(ref, valid, blocked, joint, terms, env, centres, first.guard, band, k, rngs[0], rngs[1], draw,
               _scratch(env), out)
     return tuple(out.s[c].copy() for c in range(rows))
