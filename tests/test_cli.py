@@ -224,6 +224,9 @@ def test_kernels_cached_reads_numba_s_index_files(monkeypatch):
     import os
 
     from pikupiku_usd import sampler
+    from pikupiku_usd.sampler._engine import ENGINE_VARIABLE
+
+    monkeypatch.setenv(ENGINE_VARIABLE, "numba")  # the fallback engine; the C one has nothing to cache
 
     sampler.compile_kernels()  # compiles or loads every kernel; numba then has them in its cache
     assert sampler.kernels_cached() is True

@@ -116,9 +116,13 @@ def real_cluster(tmp_path):
         try:
             client.wait_for_workers(1, timeout=120)
             preloaded = client.run(eval, "'pikupiku_usd.dask_preload' in __import__('sys').modules")
-            # compiled signatures of the sampler kernels loaded in the worker (numba dispatchers)
-            kernels = client.run(eval, "sum(len(f.signatures) for f in vars(__import__('pikupiku_usd.sampler._kernel', "
-                                       "fromlist=['_'])).values() if type(f).__name__ == 'CPUDispatcher')")
+            # the sampler's kernels loaded in the worker by its warm-up run: the driver imported (the C
+            # engine has nothing to compile), or numba's dispatchers with compiled signatures (the fallback)
+            kernels = client.run(eval, "(lambda loaded, e: loaded if e.engine() == 'c' else sum(len(f.signatures) "
+                                       "for f in vars(__import__('pikupiku_usd.sampler._kernel', fromlist=['_'])).values() "
+                                       "if type(f).__name__ == 'CPUDispatcher') >= 1)"
+                                       "('pikupiku_usd.sampler._kernel' in __import__('sys').modules, "
+                                       "__import__('pikupiku_usd.sampler._engine', fromlist=['_']))")
         finally:
             client.close()
         yield address, preloaded, kernels
@@ -131,7 +135,7 @@ def real_cluster(tmp_path):
 
 def test_real_scheduler_and_worker(capsys, farm, real_cluster):
     address, preloaded, kernels = real_cluster
-    assert list(preloaded.values()) == [True] and list(kernels.values())[0] >= 1  # the preload warmed the worker
+    assert list(preloaded.values()) == [True] and list(kernels.values()) == [True]  # the preload warmed the worker
     # relative paths: the client makes them absolute, for the workers in another working folder
     code = main(["batch", "shots", "--out-dir", "out", "--map", "map.yaml", "--seed", "4", "--scheduler", address])
     err = capsys.readouterr().err

@@ -1413,7 +1413,35 @@ fail:
     return NULL;
 }
 
+/* integers(rng, high, count) -> count draws of rng.integers(0, high), one at a time (for the tests) */
+static PyObject *py_integers(PyObject *self, PyObject *args) {
+    PyObject *o_rng;
+    long long high, count;
+    Held held = {{0}, 0};
+    bitgen_t *rng;
+    if (!PyArg_ParseTuple(args, "OLL", &o_rng, &high, &count))
+        return NULL;
+    if (high < 1 || count < 0) {
+        PyErr_SetString(PyExc_ValueError, "_ckernel.integers: high >= 1, count >= 0");
+        return NULL;
+    }
+    if (!(rng = bit_generator(&held, o_rng))) {
+        release(&held);
+        return NULL;
+    }
+    npy_intp dims[1] = {(npy_intp)count};
+    PyObject *out = PyArray_SimpleNew(1, dims, NPY_INT64);
+    if (out != NULL) {
+        i64 *values = PyArray_DATA((PyArrayObject *)out);
+        for (i64 i = 0; i < count; i++)
+            values[i] = integers(rng, high);
+    }
+    release(&held);
+    return out;
+}
+
 static PyMethodDef methods[] = {
+    {"integers", py_integers, METH_VARARGS, "Draws of rng.integers(0, high), as the kernels make them."},
     {"paper", py_paper, METH_VARARGS, "The paper's four steps over one channel (see _kernel.paper)."},
     {"lively", py_lively, METH_VARARGS, "Lively mode's steps over one channel (see _kernel.lively)."},
     {"twins", py_twins, METH_VARARGS, "Two coupled twins (see _kernel.twins)."},
