@@ -128,14 +128,16 @@ def test_both_engines_equal_brute_force(blocked, references, window, alpha, k, s
     guard=st.sampled_from([None, 0, 3]),
     band=st.sampled_from([None, 0.05, 0.5]),
     k=st.sampled_from([1, 3]),
+    lively=st.sampled_from([None, 4, 3]),
     seed=st.integers(0, 2**32),
 )
-def test_both_engines_equal_brute_force_twins(blocked, references, how_blocked, how_references, window, guard, band, k, seed):
+def test_both_engines_equal_brute_force_twins(blocked, references, how_blocked, how_references, window, guard, band, k, lively,
+                                              seed):
     rng = np.random.default_rng(seed)
     other = _twin(rng, blocked, how_blocked)
     references_b = [_twin(rng, r, how_references) for r in references]
     assert_all_equal(detail_twins, detail_twins_brute_force, blocked, other, references, references_b, window=window,
-                     guard=guard, band=band, k=k, seed=seed)
+                     guard=guard, band=band, k=k, lively=lively, seed=seed)
 
 
 @settings(max_examples=24, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -144,7 +146,8 @@ def test_both_engines_equal_brute_force_twins(blocked, references, how_blocked, 
     kind=st.sampled_from(["walk", "holds", "rest"]),
     window=st.sampled_from([3, 9, 15]),
     k=st.sampled_from([1, 3]),
-    mode=st.sampled_from([{"mode": "paper"}, {"mode": "lively"}, {"mode": "lively", "guard": 40, "band": 0.05}]),
+    mode=st.sampled_from([{"mode": "paper"}, {"mode": "lively"}, {"mode": "lively", "lively": 3},
+                          {"mode": "lively", "guard": 40, "band": 0.05}, {"mode": "lively", "guard": 40, "band": 0.05, "lively": 3}]),
 )
 def test_both_engines_equal_brute_force_on_long_references(seed, kind, window, k, mode):
     # Thousands of patches: the coarse and fine blocks, the part sums band and the value band run.
@@ -160,7 +163,9 @@ def test_both_engines_equal_brute_force_on_long_references(seed, kind, window, k
 
 
 @pytest.mark.refdata
-@pytest.mark.parametrize("mode", [{"mode": "paper"}, {"mode": "lively"}, {"mode": "lively", "k": 3, "seed": 7}])
+@pytest.mark.parametrize(
+    "mode", [{"mode": "paper"}, {"mode": "lively"}, {"mode": "lively", "k": 3, "seed": 7}, {"mode": "lively", "lively": 3, "k": 3, "seed": 2}]
+)
 def test_both_engines_equal_brute_force_on_real_openface(refdata, mode):
     files = sorted((refdata / "openface").glob("*.csv"))[:2]
     assert files, "no OpenFace CSV under PIKUPIKU_REFDATA/openface"

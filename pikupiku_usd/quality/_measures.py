@@ -1,4 +1,4 @@
-"""The building blocks of the quality metrics: hold frames, steps, frozen frames, jerk, level band, KS (private).
+"""The building blocks of the quality metrics: hold frames and runs, steps, frozen frames, jerk, periodicity, level band, KS (private).
 
 The words are defined in :mod:`pikupiku_usd.quality`.
 """
@@ -20,6 +20,12 @@ LEVEL_BAND = 0.1
 JERK_RUN = 4
 #: Fewer reference runs at the hold levels than this leave the hold jerk ratio undefined.
 MIN_REFERENCE_RUNS = 30
+#: A hold run of fewer frames than this has no periodicity.
+MIN_HOLD_RUN = 60
+#: The shortest lag of the periodicity, in frames; the longest is half the run.
+MIN_LAG = 8
+#: A run whose detail, less its least-squares line, stays within this of 0 does not move: no periodicity.
+FLAT_DETAIL = 1e-9
 
 
 # ---------------------------------------------------------------------------
@@ -39,6 +45,46 @@ def hold_frames(blocked: np.ndarray, fps: float) -> np.ndarray:
     still = slope < HOLD_SLOPE
     mask[1:-1] = still[:-1] & still[1:] & (b[1:-1] > HOLD_MIN_VALUE)
     return mask
+
+
+def hold_runs(blocked: np.ndarray, fps: float, min_frames: int = MIN_HOLD_RUN) -> list[tuple[int, int]]:
+    """The maximal runs of consecutive hold frames (:func:`hold_frames`) of at least ``min_frames``.
+
+    Each run as ``(start, stop)``: frames ``start .. stop - 1``, in frame order.
+    """
+    mask = hold_frames(blocked, fps)
+    edges = np.flatnonzero(np.diff(np.concatenate(([0], mask.astype(np.int8), [0]))))
+    return [(int(a), int(b)) for a, b in zip(edges[0::2], edges[1::2]) if b - a >= min_frames]
+
+
+def periodicity(detail: np.ndarray) -> float | None:
+    """How much a stretch of detail repeats itself: its largest normalised autocorrelation.
+
+    ``d`` is the detail less its least-squares line (over the frame index). For each lag
+    ``MIN_LAG <= k <= n // 2`` (n frames) the normalised autocorrelation over the overlap is
+    ``sum d[t] d[t+k] / sqrt(sum d[t]^2 * sum d[t+k]^2)``, the sums over ``0 <= t < n - k``;
+    a lag whose denominator is 0 scores 0. The result is the largest of them: near 1 when a
+    stretch is played again ``k`` frames later. None when ``n // 2 < MIN_LAG`` or when ``d``
+    stays within ``FLAT_DETAIL`` of 0 (nothing moves, so nothing can be said to repeat).
+    """
+    x = np.asarray(detail, dtype=np.float64)
+    n = x.size
+    if n // 2 < MIN_LAG:
+        return None
+    t = np.arange(n, dtype=np.float64)
+    slope, intercept = np.polyfit(t, x, 1)
+    d = x - (slope * t + intercept)
+    if np.max(np.abs(d)) <= FLAT_DETAIL:
+        return None
+    lags = np.arange(MIN_LAG, n // 2 + 1)
+    products = np.correlate(d, d, mode="full")[n - 1 + lags]
+    squares = np.concatenate(([0.0], np.cumsum(d * d)))
+    head = squares[n - lags]  # sum of d[t]^2 for t < n - k
+    tail = squares[n] - squares[lags]  # sum of d[t + k]^2 for t < n - k
+    denominator = np.sqrt(head * tail)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = np.where(denominator > 0, products / denominator, 0.0)
+    return float(np.max(r))
 
 
 def step_sizes(curve: np.ndarray) -> np.ndarray:
@@ -92,6 +138,22 @@ def in_level_band(values: np.ndarray, levels: np.ndarray, band: float = LEVEL_BA
     above = lv[np.clip(i, 0, lv.size - 1)]
     nearest = np.minimum(np.abs(v - below), np.abs(v - above))
     return nearest <= band
+
+
+def reference_jerks(references, levels: np.ndarray) -> np.ndarray:
+    """The third differences of every run of 4 consecutive frames of one reference curve whose 4 values
+    are all within :data:`LEVEL_BAND` of one of ``levels`` (the hold levels), curve by curve, in order."""
+    jerks = [third_differences(r, in_level_band(r, levels)) for r in references]
+    return np.concatenate(jerks) if jerks else np.zeros(0)
+
+
+def hold_jerk_ratio(hold_jerk: float | None, jerks_ref: np.ndarray) -> float | None:
+    """``hold_jerk / RMS(jerks_ref)``; None when either is undefined or 0, or with fewer than
+    :data:`MIN_REFERENCE_RUNS` reference runs."""
+    reference_jerk = rms(jerks_ref)
+    if hold_jerk is None or not reference_jerk or jerks_ref.size < MIN_REFERENCE_RUNS:
+        return None
+    return hold_jerk / reference_jerk
 
 
 def ks_distance(a: np.ndarray, b: np.ndarray) -> float | None:

@@ -1174,27 +1174,36 @@ static int parse_lively(Held *held, PyObject *o_ref, PyObject *o_valid, PyObject
     return 1;
 }
 
-/* lively(ref, valid, blocked, terms, env, centres, guard, band, k, rng, draw, scratch, out) */
+/* lively(ref, valid, blocked, terms, env, centres, guards, band, k, rng, draw, scratch, out); guards[t]: step t's tenure */
 static PyObject *py_lively(PyObject *self, PyObject *args) {
-    PyObject *o_ref, *o_valid, *o_blocked, *o_terms, *o_env, *o_centres, *o_rng, *o_scratch, *o_out;
-    long long guard, k;
+    PyObject *o_ref, *o_valid, *o_blocked, *o_terms, *o_env, *o_centres, *o_guards, *o_rng, *o_scratch, *o_out;
+    long long k;
     double band;
     int draw;
     Held held = {{0}, 0};
     Lively lv;
     i64 rows;
+    npy_intp d_guards[1];
+    const i64 *guards;
     bitgen_t *rng;
-    if (!PyArg_ParseTuple(args, "OOOOOOLdLOpOO", &o_ref, &o_valid, &o_blocked, &o_terms, &o_env, &o_centres, &guard, &band,
-                          &k, &o_rng, &draw, &o_scratch, &o_out))
+    if (!PyArg_ParseTuple(args, "OOOOOOOdLOpOO", &o_ref, &o_valid, &o_blocked, &o_terms, &o_env, &o_centres, &o_guards,
+                          &band, &k, &o_rng, &draw, &o_scratch, &o_out))
         return NULL;
     if (!(rng = bit_generator(&held, o_rng)))
         goto fail;
+    GET(guards, array(&held, o_guards, NPY_INT64, 1, d_guards, 0, "guards"));
     if (!parse_lively(&held, o_ref, o_valid, o_blocked, o_terms, o_env, o_centres, band, k, draw, o_scratch, o_out, &lv,
                       &rows))
         goto fail;
+    if (d_guards[0] < lv.length) {
+        free(lv.inside);
+        free_best(&lv.b);
+        PyErr_SetString(PyExc_ValueError, "_ckernel.lively: a guard tenure a step");
+        goto fail;
+    }
     Py_BEGIN_ALLOW_THREADS;
     for (i64 t = 0; t < lv.length; t++)
-        step(&lv, guard, rng, t, 0, 1);
+        step(&lv, guards[t], rng, t, 0, 1);
     Py_END_ALLOW_THREADS;
     free(lv.inside);
     free_best(&lv.b);
@@ -1205,40 +1214,44 @@ fail:
     return NULL;
 }
 
-/* twins(ref, valid, blocked, joint, terms, env, centres, guard, band, k, rng_a, rng_b, draw, scratch, out) */
+/* twins(ref, valid, blocked, joint, terms, env, centres, guards, band, k, rng_a, rng_b, draw, scratch, out);
+ * guards[t]: step t's tenure, one for both twins */
 static PyObject *py_twins(PyObject *self, PyObject *args) {
-    PyObject *o_ref, *o_valid, *o_blocked, *o_joint, *o_terms, *o_env, *o_centres, *o_rng_a, *o_rng_b, *o_scratch, *o_out;
-    long long guard, k;
+    PyObject *o_ref, *o_valid, *o_blocked, *o_joint, *o_terms, *o_env, *o_centres, *o_guards, *o_rng_a, *o_rng_b,
+        *o_scratch, *o_out;
+    long long k;
     double band;
     int draw;
     Held held = {{0}, 0};
     Lively lv;
     i64 rows;
-    npy_intp d_joint[1];
+    npy_intp d_joint[1], d_guards[1];
     const npy_bool *joint;
+    const i64 *guards;
     bitgen_t *rng_a, *rng_b;
-    if (!PyArg_ParseTuple(args, "OOOOOOOLdLOOpOO", &o_ref, &o_valid, &o_blocked, &o_joint, &o_terms, &o_env, &o_centres,
-                          &guard, &band, &k, &o_rng_a, &o_rng_b, &draw, &o_scratch, &o_out))
+    if (!PyArg_ParseTuple(args, "OOOOOOOOdLOOpOO", &o_ref, &o_valid, &o_blocked, &o_joint, &o_terms, &o_env, &o_centres,
+                          &o_guards, &band, &k, &o_rng_a, &o_rng_b, &draw, &o_scratch, &o_out))
         return NULL;
     if (!(rng_a = bit_generator(&held, o_rng_a)) || !(rng_b = bit_generator(&held, o_rng_b)))
         goto fail;
     GET(joint, array(&held, o_joint, NPY_BOOL, 1, d_joint, 0, "joint"));
+    GET(guards, array(&held, o_guards, NPY_INT64, 1, d_guards, 0, "guards"));
     if (!parse_lively(&held, o_ref, o_valid, o_blocked, o_terms, o_env, o_centres, band, k, draw, o_scratch, o_out, &lv,
                       &rows))
         goto fail;
-    if (rows != 2 || d_joint[0] < lv.length) {
+    if (rows != 2 || d_joint[0] < lv.length || d_guards[0] < lv.length) {
         free(lv.inside);
         free_best(&lv.b);
-        PyErr_SetString(PyExc_ValueError, "_ckernel.twins: two rows, a joint flag a step");
+        PyErr_SetString(PyExc_ValueError, "_ckernel.twins: two rows, a joint flag and a guard tenure a step");
         goto fail;
     }
     Py_BEGIN_ALLOW_THREADS;
     for (i64 t = 0; t < lv.length; t++) {
         if (joint[t]) {
-            step(&lv, guard, rng_a, t, 0, 2);
+            step(&lv, guards[t], rng_a, t, 0, 2);
         } else {
-            step(&lv, guard, rng_a, t, 0, 1);
-            step(&lv, guard, rng_b, t, 1, 2);
+            step(&lv, guards[t], rng_a, t, 0, 1);
+            step(&lv, guards[t], rng_b, t, 1, 2);
         }
     }
     Py_END_ALLOW_THREADS;
