@@ -38,7 +38,7 @@ unused.
 
 from __future__ import annotations
 
-from pikupiku_usd.sampler._engine import compile_kernels, kernels_cached
+from pikupiku_usd.sampler._engine import compile_kernels, engine, kernels_cached
 from pikupiku_usd.sampler._entry import detail, detail_brute_force, detail_twins, detail_twins_brute_force
 from pikupiku_usd.sampler._many import ChannelJob, detail_many
 from pikupiku_usd.sampler._plan import gaussian_falloff, joint_steps
@@ -58,6 +58,7 @@ __all__ = [
     "detail_many",
     "detail_twins",
     "detail_twins_brute_force",
+    "engine",
     "gaussian_falloff",
     "joint_steps",
     "kernels_cached",
