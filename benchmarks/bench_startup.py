@@ -8,6 +8,10 @@ fresh processes, one after the other, and reports their wall time:
   what a newcomer, a CI run or a fresh container pays on its first run;
 * warm: the same commands again, with the cache the cold run left.
 
+Wall time is what a user waits; the CPU time of the runs (user + system, from the kernel's
+accounting of the finished processes) is printed beside it, as on a shared machine the wall time
+also measures the other jobs.
+
 Each engine the installation has is measured, one cold and one warm run each, in this one
 process tree: the compiled extension (built by ``pip install``; nothing to compile at run
 time) and numba's (the fallback where no compiler was found, or with
@@ -21,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import resource
 import shutil
 import subprocess
 import sys
@@ -43,19 +48,25 @@ def entry_point() -> list[str]:
     return [str(script)] if script.exists() else [sys.executable, "-m", "pikupiku_usd.cli"]
 
 
-def run_command(env: dict, out: Path) -> float:
-    """Wall time of the README's two runs, each a fresh process; fails loudly if one fails."""
-    start = time.perf_counter()
+def _children_cpu() -> float:
+    """CPU time (user + system) of the finished child processes so far."""
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
+def run_command(env: dict, out: Path) -> tuple[float, float]:
+    """(wall, CPU) time of the README's two runs, each a fresh process; fails loudly if one fails."""
+    start, cpu = time.perf_counter(), _children_cpu()
     for command in COMMANDS:
         args = entry_point() + command.format(out=out).split()
         done = subprocess.run(args, cwd=REPO, env=env, capture_output=True, text=True)
         if done.returncode != 0:
             sys.exit(f"bench_startup: {' '.join(args)} failed ({done.returncode}):\n{done.stderr}")
-    return time.perf_counter() - start
+    return time.perf_counter() - start, _children_cpu() - cpu
 
 
-def measure(engine: str) -> tuple[float, float, str]:
-    """(cold, warm, engine the runs used) in seconds, with a cache of their own."""
+def measure(engine: str) -> tuple[tuple[float, float], tuple[float, float], str]:
+    """(cold, warm, engine the runs used), each (wall, CPU) seconds, with a cache of their own."""
     with tempfile.TemporaryDirectory(prefix="bench-startup-") as tmp:
         cache, out = Path(tmp) / "numba-cache", Path(tmp) / "out"
         cache.mkdir()
@@ -77,14 +88,16 @@ def main() -> None:
     parser.add_argument("--engine", choices=("c", "numba", "both"), default="both")
     args = parser.parse_args()
     engines = ("c", "numba") if args.engine == "both" else (args.engine,)
-    print(f"README's first command (the two pikupiku-usd runs), {os.cpu_count()} cores, one run each")
+    print(f"README's first command (the two pikupiku-usd runs), {os.cpu_count()} cores, load average "
+          f"{os.getloadavg()[0]:.1f} at the start, one run each; wall time (CPU time of the processes)")
     print()
     print("| engine | cold (empty cache, fresh process) | warm | cold / warm |")
     print("|---|---|---|---|")
     for engine in engines:
-        cold, warm, used = measure(engine)
+        (cold, cold_cpu), (warm, warm_cpu), used = measure(engine)
         label = used if used == engine else f"{engine} asked, {used} used (no extension built)"
-        print(f"| {label} | {cold:.1f} s | {warm:.1f} s | {cold / warm:.1f}x |", flush=True)
+        print(f"| {label} | {cold:.1f} s ({cold_cpu:.1f} s CPU) | {warm:.1f} s ({warm_cpu:.1f} s CPU) | "
+              f"{cold / warm:.1f}x ({cold_cpu / warm_cpu:.1f}x CPU) |", flush=True)
 
 
 if __name__ == "__main__":
