@@ -355,13 +355,14 @@ def main(argv=None) -> int:
 
     recordings, source = load_recordings()
     print(f"reference data: {source}; {os.cpu_count()} CPU cores; load average {os.getloadavg()[0]:.2f}")
-    if not args.quick:
-        print(f"numba first-call compile time (fresh process, empty cache): {cold_compile_seconds():.2f} s")
-    t = time.perf_counter()
     from pikupiku_usd import sampler
 
+    engine = sampler.engine()  # the C extension (built by pip install), else numba's kernels
+    if not args.quick:
+        print(f"{engine} engine: first call of every kernel in a fresh process, empty numba cache: {cold_compile_seconds():.2f} s")
+    t = time.perf_counter()
     sampler.compile_kernels()
-    print(f"kernel load in this process (numba cache): {time.perf_counter() - t:.2f} s")
+    print(f"{engine} engine: kernel load in this process: {time.perf_counter() - t:.2f} s")
 
     results = {}
     for mode in ("lively", "paper"):

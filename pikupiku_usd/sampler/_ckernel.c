@@ -101,18 +101,31 @@ static uint64_t bounded_lemire_uint32(bitgen_t *g, uint32_t rng) {
     return m >> 32;
 }
 
+/* a * b as 128 bits: the high half, the low half in *low (numpy's umul128 where no 128-bit type) */
+static inline uint64_t mul_128(uint64_t a, uint64_t b, uint64_t *low) {
+#ifdef __SIZEOF_INT128__
+    const __uint128_t m = (__uint128_t)a * b;
+    *low = (uint64_t)m;
+    return (uint64_t)(m >> 64);
+#else
+    const uint64_t a_lo = a & 0xFFFFFFFFULL, a_hi = a >> 32, b_lo = b & 0xFFFFFFFFULL, b_hi = b >> 32;
+    const uint64_t lo_lo = a_lo * b_lo, hi_lo = a_hi * b_lo, lo_hi = a_lo * b_hi, hi_hi = a_hi * b_hi;
+    const uint64_t cross = (lo_lo >> 32) + (hi_lo & 0xFFFFFFFFULL) + lo_hi;
+    *low = (cross << 32) | (lo_lo & 0xFFFFFFFFULL);
+    return (hi_lo >> 32) + (cross >> 32) + hi_hi;
+#endif
+}
+
 static uint64_t bounded_lemire_uint64(bitgen_t *g, uint64_t rng) {
     const uint64_t rng_excl = rng + 1;
-    __uint128_t m = (__uint128_t)g->next_uint64(g->state) * rng_excl;
-    uint64_t leftover = (uint64_t)m;
+    uint64_t leftover;
+    uint64_t high = mul_128(g->next_uint64(g->state), rng_excl, &leftover);
     if (leftover < rng_excl) {
         const uint64_t threshold = (UINT64_MAX - rng) % rng_excl;
-        while (leftover < threshold) {
-            m = (__uint128_t)g->next_uint64(g->state) * rng_excl;
-            leftover = (uint64_t)m;
-        }
+        while (leftover < threshold)
+            high = mul_128(g->next_uint64(g->state), rng_excl, &leftover);
     }
-    return (uint64_t)(m >> 64);
+    return high;
 }
 
 static i64 integers(bitgen_t *g, i64 high) {
