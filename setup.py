@@ -17,7 +17,7 @@ from setuptools.command.build_ext import build_ext
 
 FLAGS = {
     "msvc": ["/O2", "/fp:precise"],
-    "unix": ["-O2", "-ffp-contract=off", "-fno-fast-math", "-std=c99"],
+    "unix": ["-O3", "-ffp-contract=off", "-fno-fast-math", "-std=c99"],
 }
 
 
