@@ -47,6 +47,7 @@ sys.path.insert(0, str(REPO))
 
 from pikupiku_usd.errors import PikupikuWarning  # noqa: E402
 from pikupiku_usd.options import SamplerOptions  # noqa: E402
+from pikupiku_usd import sampler  # noqa: E402
 from pikupiku_usd.reference import load_reference  # noqa: E402
 from pikupiku_usd.sampler import (  # noqa: E402
     ChannelJob,
@@ -259,6 +260,19 @@ def cold_compile_seconds() -> float:
     return float(out.stdout.strip())
 
 
+def numba_engine(function):
+    """``function()`` with numba's kernels (``PIKUPIKU_SAMPLER_ENGINE=numba``), whatever the engine was."""
+    before = os.environ.get("PIKUPIKU_SAMPLER_ENGINE")
+    os.environ["PIKUPIKU_SAMPLER_ENGINE"] = "numba"
+    try:
+        return function()
+    finally:
+        if before is None:
+            del os.environ["PIKUPIKU_SAMPLER_ENGINE"]
+        else:
+            os.environ["PIKUPIKU_SAMPLER_ENGINE"] = before
+
+
 def best_of(repeat: int, functions: dict) -> dict:
     """Best wall time of ``repeat`` runs of each function, interleaved (the machine
     may be shared: each gets several chances at a quiet moment), its best CPU time
@@ -302,13 +316,13 @@ def run(name: str, jobs: list[ChannelJob], n_brute: int, repeat: int, pairs: lis
     brute_per_task = brute_s / n_brute
     brute_all = brute_per_task * len(tasks)
 
-    timed = best_of(
-        repeat,
-        {
-            "single": lambda: [one(task, detail_twins, detail) for task in tasks],
-            "many": lambda: detail_many(jobs, pairs=pairs),
-        },
-    )
+    functions = {
+        "single": lambda: [one(task, detail_twins, detail) for task in tasks],
+        "many": lambda: detail_many(jobs, pairs=pairs),
+    }
+    if sampler.engine() == "c":  # numba's kernels too (the fallback engine), on the same tasks
+        functions["numba"] = lambda: numba_engine(lambda: [one(task, detail_twins, detail) for task in tasks])
+    timed = best_of(repeat, functions)
     (single_s, single_cpu, single), (many_s, _, many) = timed["single"], timed["many"]
     # CPU time, one thread each: what other work on a shared machine disturbs least.
     ratio_cpu = brute_cpu / n_brute * len(tasks) / single_cpu
@@ -337,7 +351,13 @@ def run(name: str, jobs: list[ChannelJob], n_brute: int, repeat: int, pairs: lis
         f"  CPU time, 1 thread: brute force {brute_cpu / n_brute:.3f} s/{unit}, {fast} "
         f"{single_cpu / len(tasks) * 1e3:.1f} ms/{unit}   speed-up {ratio_cpu:6.1f}x"
     )
-    print(f"  identical output on the {n_brute} brute-forced {unit}s (and {fast} == detail_many on all {len(tasks)}): {identical}")
+    if "numba" in timed:
+        numba_cpu, numba_out = timed["numba"][1], timed["numba"][2]
+        identical = identical and all(np.array_equal(x, y) for a, b in zip(single, numba_out) for x, y in zip(a, b))
+        print(f"  numba engine (the fallback), CPU time, 1 thread: {numba_cpu / len(tasks) * 1e3:.1f} ms/{unit}"
+              f"   C engine {single_cpu / numba_cpu:.2f}x its time")
+    print(f"  identical output on the {n_brute} brute-forced {unit}s (and {fast} == detail_many on all {len(tasks)}"
+          f"{', == the numba engine' if 'numba' in timed else ''}): {identical}")
     return {"identical": identical, "ratio": brute_all / many_s, "ratio_1": brute_all / single_s, "ratio_cpu": ratio_cpu}
 
 
@@ -355,8 +375,6 @@ def main(argv=None) -> int:
 
     recordings, source = load_recordings()
     print(f"reference data: {source}; {os.cpu_count()} CPU cores; load average {os.getloadavg()[0]:.2f}")
-    from pikupiku_usd import sampler
-
     engine = sampler.engine()  # the C extension (built by pip install), else numba's kernels
     if not args.quick:
         print(f"{engine} engine: first call of every kernel in a fresh process, empty numba cache: {cold_compile_seconds():.2f} s")
