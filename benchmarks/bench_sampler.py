@@ -25,6 +25,10 @@ machine may be shared with other work). The CPU time of the brute force and of
 than wall time. Outputs of both on the brute-forced
 channels are checked to be identical (``numpy.array_equal``).
 
+Then, unless ``--quick``: the growth of the cost with the reference's size (1x .. 32x W1's), and
+the library growth of two workloads at 8x (:func:`library_growth`: seven time-warped and scaled
+'takes' of every recording added, or seven noisy copies; ``--library-growth`` runs only that).
+
 Run: ``python benchmarks/bench_sampler.py`` (a few minutes), or ``--quick``.
 """
 
@@ -244,6 +248,61 @@ def growth(recordings, n_channels: int, repeat: int, factors=(1, 2, 4, 8, 32)) -
     return table
 
 
+#: The library growth workloads (issue 26): 6 channels x 1800 frames, alpha 0.8, W1's references
+#: alone (1x) and with seven variants of each recording added (8x).
+LIBRARY_CHANNELS, LIBRARY_ALPHA, LIBRARY_VARIANTS = 6, 0.8, 7
+
+
+def library_variants(curve: np.ndarray, kind: str, rng: np.random.Generator) -> np.ndarray:
+    """One added 'take' of a recording's AU curve: ``"takes"``, time-warped by a uniform 0.8-1.2x
+    (linear interpolation) and scaled by a uniform 0.9-1.1, so the same kind of motion but never the
+    same patches; or ``"noisy"``, the same frames plus Gaussian noise of 0.002 (continuous values:
+    no exact ties left). Clipped to 0 .. 1, as AU / 5 is."""
+    if kind == "takes":
+        warp, scale = rng.uniform(0.8, 1.2), rng.uniform(0.9, 1.1)
+        size = max(2, int(round(curve.size * warp)))
+        out = np.interp(np.linspace(0.0, curve.size - 1.0, size), np.arange(curve.size), curve) * scale
+    else:
+        out = curve + rng.normal(0.0, 0.002, curve.size)
+    return np.clip(out, 0.0, 1.0)
+
+
+def library_jobs(recordings, kind: str, factor: int, mode: str) -> list[ChannelJob]:
+    """The growth workload ``kind`` at 1x (W1's references) or 8x (and 7 variants of each), seeded."""
+    options = SamplerOptions(mode=mode, alpha=LIBRARY_ALPHA)
+    jobs = []
+    for c in range(LIBRARY_CHANNELS):
+        au = AUS[c % len(AUS)]
+        real = [r[au] for r in recordings]
+        rng = np.random.default_rng(26 + c)
+        added = [library_variants(curve, kind, rng) for _ in range(factor - 1) for curve in real]
+        jobs.append(ChannelJob(f"{kind}/{factor}x/ch{c:02d}", blocked_curve(c), tuple(real + added), options))
+    return jobs
+
+
+def library_growth(recordings, repeat: int) -> list[str]:
+    """CPU time per frame, one thread, of both modes and twins within 0.02 at 1x and 8x W1's
+    references, on both library workloads; the sizes timed in turns, as in :func:`growth`."""
+    functions, frames = {}, {}
+    for kind in ("takes", "noisy"):
+        for factor in (1, 1 + LIBRARY_VARIANTS):
+            for mode in ("lively", "paper"):
+                jobs = library_jobs(recordings, kind, factor, mode)
+                functions[kind, factor, mode] = lambda jobs=jobs: [detail(j.blocked, j.references, **j.options.as_kwargs()) for j in jobs]
+                frames[kind, factor, mode] = sum(j.blocked.size for j in jobs)
+            twins, pairs = as_twins(library_jobs(recordings, kind, factor, "lively"), 0.02)
+            functions[kind, factor, "twins"] = lambda twins=twins, pairs=pairs: detail_many(twins, pairs=pairs, workers=1)
+            frames[kind, factor, "twins"] = len(pairs) * FRAMES
+    cells = {key: cpu / frames[key] * 1e6 for key, (_, cpu, _) in best_of(repeat, functions).items()}
+    table = ["| workload (8x W1's references) | lively | paper | twins within 0.02 (a pair) |", "|---|---|---|---|"]
+    big = 1 + LIBRARY_VARIANTS
+    for kind, label in (("takes", "7 takes added (time-warped 0.8-1.2x, scaled 0.9-1.1)"), ("noisy", "7 noisy copies added (noise 0.002)")):
+        row = [f"{cells[kind, 1, m]:.1f} -> {cells[kind, big, m]:.1f} us (x{cells[kind, big, m] / cells[kind, 1, m]:.1f})"
+               for m in ("lively", "paper", "twins")]
+        table.append(f"| {label} | " + " | ".join(row) + " |")
+    return table
+
+
 # ---------------------------------------------------------------------------
 # Measurement
 
@@ -368,6 +427,7 @@ def main(argv=None) -> int:
                         help="channels to brute-force per workload (default: W1 all, W2 6)")
     parser.add_argument("--repeat", type=int, default=5, help="runs of the fast path; the best time counts (default 5)")
     parser.add_argument("--quick", action="store_true", help="8 channels, 2 brute-forced, no cold-compile run")
+    parser.add_argument("--library-growth", action="store_true", help="only the library growth table (issue 26's workloads)")
     args = parser.parse_args(argv)
     n_channels = 8 if args.quick else args.channels
     brute_w1 = args.brute_channels or (2 if args.quick else n_channels)
@@ -375,6 +435,11 @@ def main(argv=None) -> int:
 
     recordings, source = load_recordings()
     print(f"reference data: {source}; {os.cpu_count()} CPU cores; load average {os.getloadavg()[0]:.2f}")
+    if args.library_growth:
+        print(f"library growth, {sampler.engine()} engine: CPU time per frame, one thread, {LIBRARY_CHANNELS} channels x "
+              f"{FRAMES} frames, alpha {LIBRARY_ALPHA}, 1x -> 8x W1's references (target <= x3):")
+        print("\n".join(library_growth(recordings, args.repeat)))
+        return 0
     engine = sampler.engine()  # the C extension (built by pip install), else numba's kernels
     if not args.quick:
         print(f"{engine} engine: first call of every kernel in a fresh process, empty numba cache: {cold_compile_seconds():.2f} s")
@@ -404,6 +469,9 @@ def main(argv=None) -> int:
     if not args.quick:
         print("\ngrowth: CPU time per frame, one thread, against references of 1x .. 32x W1's size:")
         print("\n".join(growth(recordings, 4, args.repeat)))
+        print(f"\nlibrary growth: CPU time per frame, one thread, {LIBRARY_CHANNELS} channels x {FRAMES} frames, "
+              f"alpha {LIBRARY_ALPHA}, 1x -> 8x W1's references (target <= x3):")
+        print("\n".join(library_growth(recordings, args.repeat)))
     return 0 if all(r["identical"] for pair in results.values() for r in pair) else 1
 
 
