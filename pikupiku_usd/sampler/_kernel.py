@@ -12,6 +12,12 @@ frames chosen so far; so the kernel makes the draws itself, from the channel's
 ``numpy.random.Generator`` (numba's ``Generator.integers(0, k_eff)`` is NumPy's
 algorithm on the same bit generator: the same numbers, the same state after). Twins
 each have a generator; a joint step draws from A's only.
+
+The same kernels, and those of :mod:`pikupiku_usd.sampler._search` and
+:mod:`pikupiku_usd.sampler._index`, are compiled ahead of time in ``_ckernel.c`` (the C
+engine, built by ``pip install``); :func:`run` and :func:`run_twins` call the engine's
+(:func:`pikupiku_usd.sampler._engine.kernels`), so a change to a kernel here is made there too,
+function for function, and ``tests/test_sampler_engines.py`` holds both to the brute force.
 """
 
 from __future__ import annotations
