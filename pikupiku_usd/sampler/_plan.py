@@ -78,7 +78,8 @@ def _draw_tenure(rng: np.random.Generator, base: int, length: int) -> np.ndarray
 def tenure(seed, lively: int | None, guard: int, length: int) -> tuple[np.ndarray, int]:
     """``(G_t for every step, how many values were drawn)`` of a lively channel whose guard (as applied) is ``guard``.
 
-    Version 3: ``G_t = guard``, nothing drawn. Version 4 with ``guard > 0``: ``G_t = min(guard + r_t, T)``,
+    Version 3: ``G_t = guard``, nothing drawn. Version 4 with ``guard > 0``: ``G_t = min(guard + r_t, T)``
+    (``guard`` already at most ``T``),
     ``r_t`` from ``numpy.random.default_rng(seed)`` (seed None: 0) by :func:`_draw_tenure`.
     """
     if lively != 4 or guard == 0:
@@ -264,16 +265,16 @@ def plan(blocked, references, *, window, alpha, sigma, k, mode, guard, range, ba
     g = gaussian_falloff(window, float(window) / SIGMA_DIVISOR if sigma is None else float(sigma))
     left = np.arange(window) < (window - 1) // 2
     weights = np.where(left, alpha * g, (1.0 - alpha) * g)
-    guard = (window if guard is None else int(guard)) if mode == "lively" else 0
     # The guarded steps go back at most to step 0: a longer guard is the same guard.
+    guard = min((window if guard is None else int(guard)) if mode == "lively" else 0, length)
     guards, tenure_draws = tenure(seed, lively, guard, length)
-    return Plan(channel, mode, curve, usable, window, weights, g, k, seed, min(guard, length), band, lively,
+    return Plan(channel, mode, curve, usable, window, weights, g, k, seed, guard, band, lively,
                 guards, tenure_draws, scale, tuple(notes), False)
 
 
 @dataclass(frozen=True)
 class TwinPlan:
-    """Two validated channels coupled as twins (ALGORITHM.md rule 7): ``a`` the left, ``b`` the other.
+    """Two validated channels coupled as twins (docs/algorithm.md rule 7): ``a`` the left, ``b`` the other.
 
     Both are lively plans of the same length whose references have the same lengths in
     the same order, so a patch position means one moment of one recording for both.
@@ -307,7 +308,7 @@ def plan_twins(blocked_a, blocked_b, references_a, references_b, *, couple_toler
     mode = options.get("mode")
     if mode == "paper":
         raise SamplerError(
-            f"{place}: twins are coupled in lively mode only (ALGORITHM.md rule 7); mode='paper' details each "
+            f"{place}: twins are coupled in lively mode only (docs/algorithm.md rule 7); mode='paper' details each "
             "channel alone: use detail() for each, or mode='lively'"
         )
     if not _is_real(couple_tolerance) or not _is_finite(couple_tolerance) or couple_tolerance < 0:
@@ -333,7 +334,7 @@ def plan_twins(blocked_a, blocked_b, references_a, references_b, *, couple_toler
 
 
 def joint_steps(blocked_a: np.ndarray, blocked_b: np.ndarray, window: int, tolerance: float) -> np.ndarray:
-    """Boolean mask of the twins' joint steps (ALGORITHM.md rule 7).
+    """Boolean mask of the twins' joint steps (docs/algorithm.md rule 7).
 
     Step ``t`` is joint when ``|bA[u] - bB[u]| <= tolerance`` for every existing
     right-part frame ``u = t .. min(T-1, t+h)``, ``h = (window - 1) // 2``.
