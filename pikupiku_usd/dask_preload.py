@@ -1,8 +1,9 @@
 """Dask worker preload: ``dask worker tcp://HOST:8786 --preload pikupiku_usd.dask_preload``.
 
 At worker start it imports the format adapters (usd-core, pygltflib) and loads the
-sampler's compiled kernels from numba's cache (compiling them if the cache is
-empty), so the first shot a worker gets costs what every other shot costs. It also
+sampler's compiled kernels (the C extension; with numba's fallback, from numba's cache,
+compiling them if the cache is empty), so the first shot a worker gets costs what every
+other shot costs. It also
 keeps SIGXFSZ ignored, so that a shot writing past the file-size limit fails with
 its one line instead of killing the worker.
 """

@@ -250,8 +250,8 @@ def run_shot_in_thread(task: Task) -> ShotResult:
 def warm_up() -> None:
     """Import both format adapters and load (or compile) the sampler's kernels.
 
-    A worker calls this once when it starts, so no shot pays for it and the kernels
-    come from numba's cache, filled by the parent process before it fanned out.
+    A worker calls this once when it starts, so no shot pays for it: the C extension's
+    kernels, or numba's from its cache, filled by the parent process before it fanned out.
     """
     import importlib
 
