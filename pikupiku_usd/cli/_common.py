@@ -183,14 +183,18 @@ class Progress:
 
 
 def announce_compile(quiet: bool) -> None:
-    """Say once, before a run, that the sampler is being compiled (the first run after installing)."""
+    """Say once, before a run, that the sampler is being compiled (numba's engine, its first run).
+
+    The C engine (built by ``pip install``) has nothing to compile: nothing is said.
+    """
     if quiet:
         return
     from ..sampler import kernels_cached
 
     if not kernels_cached():
         print(
-            f"{PROG}: compiling the sampler (the first run after installing takes up to a minute more; "
-            "later runs load it from numba's cache)",
+            f"{PROG}: compiling the sampler with numba (no C extension was built at install, or "
+            "PIKUPIKU_SAMPLER_ENGINE=numba): this first run takes a minute or two more; later runs load it "
+            "from numba's cache",
             file=sys.stderr,
         )
