@@ -272,3 +272,26 @@ def test_c_kernels_reject_arrays_they_would_write_but_cannot(ckernel):
     order = np.empty(6, np.int64)
     assert ckernel.unpack(keys, values, values, 3, order, np.empty(6), np.empty(6), 48) is True
     np.testing.assert_array_equal(order, np.arange(6))
+
+
+def test_the_c_engine_does_not_import_numba(ckernel):
+    # numba's import (about 0.3 s a process) is start-up time the C engine does not need; numba's
+    # engine, asked for in the same process, then gets its dispatchers in the kernel modules.
+    code = (
+        "import sys, os\n"
+        "import numpy as np\n"
+        "from pikupiku_usd.sampler import _engine, detail, detail_twins\n"
+        "b, r = np.repeat([0.0, 0.5], 30), [np.cos(np.arange(120) / 3.0)]\n"
+        "c = detail(b, r, k=3, seed=2), detail_twins(b, b * 0.9, r, r, k=3, seed=2), detail(b, r, mode='paper')\n"
+        "assert _engine.engine() == 'c' and 'numba' not in sys.modules, sorted(m for m in sys.modules if 'numba' in m)\n"
+        "os.environ[_engine.ENGINE_VARIABLE] = 'numba'\n"
+        "n = detail(b, r, k=3, seed=2), detail_twins(b, b * 0.9, r, r, k=3, seed=2), detail(b, r, mode='paper')\n"
+        "from pikupiku_usd.sampler import _kernel, _search\n"
+        "assert type(_kernel.search).__name__ == type(_search.search).__name__ == 'CPUDispatcher'\n"
+        "assert all((x == y).all() for x, y in zip([c[0], *c[1], c[2]], [n[0], *n[1], n[2]]))\n"
+        "print('ok')\n"
+    )
+    env = {key: value for key, value in os.environ.items() if key != _engine.ENGINE_VARIABLE}
+    done = subprocess.run([sys.executable, "-c", code], cwd=REPO, env=env, capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "ok"

@@ -57,9 +57,9 @@ def kernels():
     """The kernels of the engine a run uses, by the names in ``KERNELS``."""
     if engine() == "c":
         return _c_extension()
-    # Imported here so that importing the package does not import numba (~0.3 s).
-    from pikupiku_usd.sampler import _index, _kernel
+    from pikupiku_usd.sampler import _index, _jit, _kernel
 
+    _jit.materialise()  # numba imported (~0.3 s) only now: the C engine never needs it
     return SimpleNamespace(
         paper=_kernel.paper,
         lively=_kernel.lively,

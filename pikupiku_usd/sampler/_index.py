@@ -12,9 +12,9 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
 
 from pikupiku_usd.sampler._engine import kernels
+from pikupiku_usd.sampler._jit import njit
 
 # Block sizes of the levels of lower bounds in the compiled search. Any
 # positive sizes give the same result; these were tuned on the benchmark.

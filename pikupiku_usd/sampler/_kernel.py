@@ -25,11 +25,11 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
 
 from pikupiku_usd.sampler._engine import kernels
 from pikupiku_usd.sampler._plan import Plan, TwinPlan, joint_steps, lively_step_weights
 from pikupiku_usd.sampler._index import ENTRY_KERNELS as INDEX_KERNELS, Index, build, by_value
+from pikupiku_usd.sampler._jit import njit
 from pikupiku_usd.sampler._search import BAND_SHARE, Rule, excluded, kind_terms, search, search_listed
 
 #: Patches after the previous one tried as the seed of a lively step.

@@ -91,9 +91,9 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
 
 from pikupiku_usd.sampler._index import SUM_SLACK
+from pikupiku_usd.sampler._jit import njit
 
 
 class Terms(NamedTuple):
