@@ -17,8 +17,8 @@ process tree: the compiled extension (built by ``pip install``; nothing to compi
 time) and numba's (the fallback where no compiler was found, or with
 ``PIKUPIKU_SAMPLER_ENGINE=numba``). The outputs go to a temporary folder.
 
-Run: ``python benchmarks/bench_startup.py`` (about two and a half minutes on a shared 2-core
-machine: numba's cold compile is most of it), or ``--engine c`` / ``--engine numba`` for one.
+Run: ``python benchmarks/bench_startup.py`` (about a minute and a quarter on a 2-core machine:
+numba's cold compile is most of it), or ``--engine c`` / ``--engine numba`` for one.
 """
 
 from __future__ import annotations
