@@ -6,7 +6,7 @@ MOMENT is where the signal comes:
 ``none``      no signal (the run as it is)
 ``pxr``       while usd-core is imported (sent by the process to itself when pxr.Ar loads,
               which usd-core imports from C++ under its own exception handling)
-``numba``     while the sampler's numba kernels load
+``kernels``   while the sampler's compiled kernels load (the C extension, or numba for its engine)
 ``detail``    while the sampler runs: the driver creates the file named by the environment
               variable SIGNAL_DRIVER_READY and waits (at most 60 s) for the test to send
               the signal from outside
@@ -31,13 +31,14 @@ def _send(signum: int) -> None:
 
 
 class _OnImport(importlib.abc.MetaPathFinder):
-    """Send the signal once, when module ``name`` is first looked for."""
+    """Send the signal once, when the first of the modules ``names`` is first looked for."""
 
-    def __init__(self, name: str, signum: int) -> None:
-        self.name, self.signum, self.sent = name, signum, False
+    def __init__(self, names: str | tuple[str, ...], signum: int) -> None:
+        self.names = (names,) if isinstance(names, str) else names
+        self.signum, self.sent = signum, False
 
     def find_spec(self, fullname, path, target=None):
-        if fullname == self.name and not self.sent:
+        if fullname in self.names and not self.sent:
             self.sent = True
             _send(self.signum)
         return None
@@ -46,8 +47,8 @@ class _OnImport(importlib.abc.MetaPathFinder):
 def _arm(moment: str, signum: int) -> None:
     if moment == "pxr":
         sys.meta_path.insert(0, _OnImport("pxr.Ar", signum))
-    elif moment == "numba":
-        sys.meta_path.insert(0, _OnImport("numba", signum))
+    elif moment == "kernels":
+        sys.meta_path.insert(0, _OnImport(("pikupiku_usd.sampler._ckernel", "numba"), signum))
     elif moment == "detail":
         from pikupiku_usd import sampler
 

@@ -165,7 +165,7 @@ def test_a_signal_stops_the_run_with_nothing_written(tmp_path, moment, signame):
     _assert_nothing_written(tmp_path)
 
 
-@pytest.mark.parametrize("moment", ["numba", "plot"])
+@pytest.mark.parametrize("moment", ["kernels", "plot"])
 def test_a_signal_while_the_kernels_load_or_the_plot_is_drawn(tmp_path, moment):
     proc, _ = _start(tmp_path, moment, "SIGTERM")
     code, err = _finish(proc)
