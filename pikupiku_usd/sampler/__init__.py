@@ -46,7 +46,7 @@ tenure values. With ``k == 1`` no rank is drawn, and in paper mode and version 3
 
 from __future__ import annotations
 
-from pikupiku_usd.sampler._engine import compile_kernels, kernels_cached
+from pikupiku_usd.sampler._engine import compile_kernels, engine, kernels_cached
 from pikupiku_usd.sampler._entry import detail, detail_brute_force, detail_twins, detail_twins_brute_force
 from pikupiku_usd.sampler._many import ChannelJob, detail_many
 from pikupiku_usd.sampler._plan import gaussian_falloff, joint_steps
@@ -66,6 +66,7 @@ __all__ = [
     "detail_many",
     "detail_twins",
     "detail_twins_brute_force",
+    "engine",
     "gaussian_falloff",
     "joint_steps",
     "kernels_cached",

@@ -12,6 +12,12 @@ frames chosen so far; so the kernel makes the draws itself, from the channel's
 ``numpy.random.Generator`` (numba's ``Generator.integers(0, k_eff)`` is NumPy's
 algorithm on the same bit generator: the same numbers, the same state after). Twins
 each have a generator; a joint step draws from A's only.
+
+The same kernels, and those of :mod:`pikupiku_usd.sampler._search` and
+:mod:`pikupiku_usd.sampler._index`, are compiled ahead of time in ``_ckernel.c`` (the C
+engine, built by ``pip install``); :func:`run` and :func:`run_twins` call the engine's
+(:func:`pikupiku_usd.sampler._engine.kernels`), so a change to a kernel here is made there too,
+function for function, and ``tests/test_sampler_engines.py`` holds both to the brute force.
 """
 
 from __future__ import annotations
@@ -19,10 +25,11 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
 
+from pikupiku_usd.sampler._engine import kernels
 from pikupiku_usd.sampler._plan import Plan, TwinPlan, joint_steps, lively_step_weights
 from pikupiku_usd.sampler._index import ENTRY_KERNELS as INDEX_KERNELS, Index, build, by_value
+from pikupiku_usd.sampler._jit import njit
 from pikupiku_usd.sampler._search import BAND_SHARE, Rule, excluded, kind_terms, search, search_listed
 
 #: Patches after the previous one tried as the seed of a lively step.
@@ -281,7 +288,8 @@ def twins(ref, valid, blocked, joint, terms, env, centres, guards, band, k, rng_
             _step(ref, valid, blocked, terms, env, centres, guard, band, k, rng_b, draw, scratch, out, best_d, best_i, t, 1, 2)
 
 
-#: The compiled functions a run calls from Python (what numba's cache must hold).
+#: The compiled functions a run calls from Python (what numba's cache must hold; the C engine,
+#: ``_ckernel.c``, has them by the names in :data:`pikupiku_usd.sampler._engine.KERNELS`).
 ENTRY_KERNELS = (paper, lively, twins, *INDEX_KERNELS)
 
 
@@ -322,7 +330,7 @@ def run(plan: Plan) -> np.ndarray:
         draws = np.array([rng.integers(k) for _ in range(n_choices)], dtype=np.int64)
     rule = Rule(np.full(ref.shape, _NEVER, np.int64), _NO_GUARD, plan.half, np.zeros(1), np.inf)
     terms = kind_terms(np.vstack(plan.paper_weights()))
-    return paper(ref, valid, plan.blocked, terms, env, rule, draws, k, _scratch(env))
+    return kernels().paper(ref, valid, plan.blocked, terms, env, rule, draws, k, _scratch(env))
 
 
 def run_twins(plan: TwinPlan) -> tuple[np.ndarray, np.ndarray]:
@@ -363,9 +371,10 @@ def _run_lively(plans: tuple[Plan, ...], ref: np.ndarray, valid: np.ndarray, env
     rngs = [p.generator() if p.k > 1 else np.random.default_rng(0) for p in plans]
     draw = first.k > 1
     guards = np.ascontiguousarray(first.guards, dtype=np.int64)  # one tenure a step (twins: A's, for both)
+    engine = kernels()
     if joint is None:
-        lively(ref, valid, blocked, terms, env, centres, guards, band, k, rngs[0], draw, _scratch(env), out)
+        engine.lively(ref, valid, blocked, terms, env, centres, guards, band, k, rngs[0], draw, _scratch(env), out)
     else:
-        twins(ref, valid, blocked, joint, terms, env, centres, guards, band, k, rngs[0], rngs[1], draw,
+        engine.twins(ref, valid, blocked, joint, terms, env, centres, guards, band, k, rngs[0], rngs[1], draw,
               _scratch(env), out)
     return tuple(out.s[c].copy() for c in range(rows))
