@@ -315,6 +315,7 @@ _HINTS = {
     "couple_tolerance": "use a number >= 0 (weight units), for example 0.05",
     "coverage": "use 'skip' or 'detail'",
     "max_trace": "use a positive number (a fraction of the channel's range, for example 0.15), or 'none' to turn the check off",
+    "max_loops": "use a number above 0 and at most 1 (a periodicity, for example 0.6), or 'none' to turn the re-draws off",
     "couple": "use 'twins', 'none', or null for the mode's default",
     "fallback": "use 'builtin' (detail what the references leave against the built-in take) or 'none'",
     "unmapped": "use 'keep' or 'error'",
@@ -329,7 +330,7 @@ def _describe(error: jsonschema.ValidationError) -> str:
     path = list(error.absolute_path)
     last = path[-1] if path else None
     inst = error.instance
-    if error.validator == "pattern" and path[:1] == ["channels"] and last != "max_trace":
+    if error.validator == "pattern" and path[:1] == ["channels"] and last not in opts.OFF_ABLE:
         return f"{inst!r} is not an action unit name; write 'AU' and two digits, for example AU01 or AU12"
     if error.validator in ("additionalProperties", "unevaluatedProperties"):
         allowed = sorted((error.schema.get("properties") or {}).keys())

@@ -43,8 +43,12 @@ COUPLE_BY_MODE = {"lively": "twins", "paper": "none"}
 #: ``fallback`` values: detail a channel the references leave as blocked against the built-in take, or leave it.
 BUILT_IN_FALLBACK = "builtin"
 FALLBACKS = (BUILT_IN_FALLBACK, "none")
-#: How ``max_trace`` is turned off (in the map and on the command line).
+#: How ``max_trace`` and ``max_loops`` are turned off (in the map and on the command line).
 OFF = "none"
+#: The options ``none`` (:data:`OFF`) turns off.
+OFF_ABLE = ("max_trace", "max_loops")
+#: Lively version 4's rule 12: a channel whose worst hold run exceeds ``max_loops`` is drawn at most this many times in all.
+MAX_DRAWS = 8
 
 #: Base random seed of a run; per-channel seeds are derived from it and the channel's name.
 DEFAULT_SEED = 0
@@ -112,6 +116,7 @@ class ChannelPolicy:
     strength: float = _option(1.0, "blend of the result: 1 the detailed curve, 0 the blocked curve")
     coverage: str = _option("skip", "skip: leave a channel the references do not move (or need scaled > 3x) as blocked; detail: detail it anyway")
     max_trace: float | None = _option(0.15, "restore a channel whose RMS distance to the blocking exceeds this fraction of its range ('none': off)")
+    max_loops: float | None = _option(0.65, "lively 4: re-draw a channel (a coupled twin pair together) whose worst hold run's periodicity exceeds this, with the next derived seeds, up to MAX_DRAWS draws in all, keeping the least periodic ('none': off)")
     couple: str | None = _option(None, "twins: detail left/right twins together where their blocking agrees; none: each alone (default: twins in lively, none in paper)")
     fallback: str = _option(BUILT_IN_FALLBACK, "builtin: detail a channel the references leave as blocked (still, scale, trace) once more against the built-in take; none: leave it")
 
@@ -143,14 +148,15 @@ def layered(*layers: Mapping[str, Any] | None, seed: int | None = None) -> tuple
 
     Every key present counts, None included (``sigma: null`` in a map asks for the
     default); a caller whose layer uses None for "not given" (the CLI) drops those keys.
-    ``max_trace: none`` (:data:`OFF`) turns the trace guard off, as None does. Keys not in
+    ``max_trace: none`` and ``max_loops: none`` (:data:`OFF`) turn the trace guard and the re-draws off, as None does. Keys not in
     :data:`OPTION_NAMES` are ignored.
     """
     merged: dict[str, Any] = {}
     for layer in layers:
         if layer:
             merged.update({k: v for k, v in layer.items() if k in OPTION_NAMES})
-    if merged.get("max_trace") == OFF:
-        merged["max_trace"] = None
+    for name in OFF_ABLE:
+        if merged.get(name) == OFF:
+            merged[name] = None
     sampler = SamplerOptions(**{k: v for k, v in merged.items() if k in SAMPLER_NAMES}, seed=seed)
     return sampler, ChannelPolicy(**{k: v for k, v in merged.items() if k in POLICY_NAMES})

@@ -51,6 +51,7 @@ class ChannelResult:
     ``references`` are the channel's reference curves as loaded (before level match).
     ``twin`` names the channel it was coupled with (docs/algorithm.md rule 7), if any;
     ``source`` says whose curves those are: :data:`REFERENCES` or :data:`BUILT_IN` (rule 8).
+    ``draws`` is how many times the sampler drew it (rule 12: more than 1 when its first draw looped).
     """
 
     animation: str
@@ -69,6 +70,7 @@ class ChannelResult:
     policy: ChannelPolicy = field(default_factory=ChannelPolicy)
     twin: str | None = None
     source: str = REFERENCES
+    draws: int = 1
 
     @property
     def change(self) -> float:
@@ -167,6 +169,7 @@ def report(summary: RunSummary, provenance: dict[str, Any]) -> dict[str, Any]:
             "policy": r.policy.record(),
             "twin": r.twin,
             "source": r.source,
+            "draws": r.draws,
             "strength": r.strength,
             "range_scale": _json_number(r.range_scale),
             "frames": int(r.times.size),

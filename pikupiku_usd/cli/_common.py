@@ -51,6 +51,11 @@ positive_or_off = checked(
     lambda v: v == opts.OFF or 0.0 < v < float("inf"),
     f"a positive number or '{opts.OFF}'",
 )
+unit_or_off = checked(
+    lambda text: opts.OFF if text.strip().lower() == opts.OFF else float(text),
+    lambda v: v == opts.OFF or 0.0 < v <= 1.0,
+    f"a number above 0 and at most 1, or '{opts.OFF}'",
+)
 
 #: How the CLI spells and checks each sampler option; names, defaults and help come
 #: from :class:`pikupiku_usd.options.SamplerOptions`.
@@ -68,6 +73,7 @@ _SAMPLER_FLAGS = {
     "strength": dict(type=unit_interval, metavar="X"),
     "coverage": dict(choices=opts.COVERAGES),
     "max_trace": dict(type=positive_or_off, metavar="E"),
+    "max_loops": dict(type=unit_or_off, metavar="P"),
     "couple": dict(choices=opts.COUPLINGS),
     "fallback": dict(choices=opts.FALLBACKS),
 }

@@ -1,6 +1,7 @@
 """One pass of the detail over channels with their reference curves: coverage -> twins -> sample -> finish -> blend -> trace guard.
 
-The finish is lively version 4's rules 10 and 11 (:func:`pikupiku_usd.sampler.roughness_match`), per channel.
+The finish is lively version 4's rules 10 and 11 (:func:`pikupiku_usd.sampler.roughness_match`), per channel;
+rule 12 then draws a channel whose hold runs loop again, with derived seeds (:func:`redraw_seed`).
 
 A run makes this pass once against its own references and, for what docs/algorithm.md rule 6
 left as blocked, once more against the built-in take alone (rule 8, :mod:`.channels`): the
@@ -21,7 +22,7 @@ from .. import quality, sampler
 from ..errors import PikupikuWarning
 from ..mapping import ChannelPlan
 from ..model import BlendshapeAnimation
-from ..options import ChannelPolicy, SamplerOptions
+from ..options import MAX_DRAWS, ChannelPolicy, SamplerOptions
 from ..reference.library import Segment
 from ..results import TRACE, ChannelResult, TwinResult, Untouched
 from . import twins as twin_rules
@@ -121,6 +122,85 @@ def _twin_result(pair: twin_rules.Pair, work: Sequence[_Work], curves: dict[int,
     return TwinResult(anim.name, a.plan.channel, b.plan.channel, measure, pair.note)
 
 
+def redraw_seed(seed: int | None, draw: int) -> int:
+    """The seed of a channel's draw ``draw`` (1: the first re-draw) under rule 12, from its own seed (None: 0)."""
+    entropy = [0 if seed is None else int(seed), int(draw)]
+    return int(np.random.SeedSequence(entropy).generate_state(1, np.uint32)[0])
+
+
+def _finished(channel: Channel, sampled: np.ndarray, fps: float) -> np.ndarray:
+    """Version 4's finish (rules 10, 11) when it applies, then the strength blend: the channel's output."""
+    if channel.options.effective(channel.blocked.size).lively == 4:
+        sampled = sampler.roughness_match(channel.blocked, sampled, channel.references, fps).curve
+    # This form gives strength 1 the sampler's output and 0 the blocked curve exactly
+    # (blocked + s * (out - blocked) is off by an ulp at s = 1).
+    strength = channel.policy.strength
+    return (1.0 - strength) * channel.blocked + strength * np.asarray(sampled, dtype=np.float64)
+
+
+def _loops(channel: Channel, final: np.ndarray, fps: float) -> float:
+    """The worst hold run's periodicity of a channel's output, as the report measures it (-inf: none)."""
+    worst = quality.worst_periodicity(quality.hold_periodicity(channel.blocked, final, fps))
+    return -np.inf if worst is None else worst
+
+
+def _draw(
+    work: Sequence[_Work],
+    jobs: Sequence[sampler.ChannelJob],
+    coupled: Sequence[tuple[int, int]],
+    animations: Sequence[BlendshapeAnimation],
+    *,
+    workers: int | None,
+    progress: ProgressCallback | None,
+) -> list[tuple[np.ndarray, int]]:
+    """Sample and finish every job; rule 12 re-draws what loops. Per job, its output and how many draws it took.
+
+    A unit is a job alone or a coupled pair (drawn together). After each round, a unit is drawn
+    again when rule 12 applies to it (lively version 4) and one of its channels' worst hold run,
+    in the unit's best draw so far, exceeds that channel's ``max_loops``, up to ``MAX_DRAWS`` draws
+    in all. Round ``j`` gives each channel of such a unit the seed :func:`redraw_seed` (its seed, j)
+    and runs them all through one :func:`~pikupiku_usd.sampler.detail_many`. A unit keeps the draw
+    whose worst run over its channels is the lowest, the earliest of equals.
+    """
+    outputs = sampler.detail_many(jobs, pairs=coupled, workers=workers, progress=progress)
+    fps = [animations[w.channel.animation].fps for w in work]
+    finals = [_finished(w.channel, out, f) for w, out, f in zip(work, outputs, fps)]
+    draws = [1] * len(work)
+    in_pair = {i for pair in coupled for i in pair}
+    units = [tuple(pair) for pair in coupled] + [(i,) for i in range(len(work)) if i not in in_pair]
+    units.sort()
+    loops = {i: _loops(work[i].channel, finals[i], fps[i]) for i in range(len(work))}
+
+    def loops_too_much(unit: tuple[int, ...]) -> bool:
+        return any(
+            work[i].channel.options.effective(work[i].channel.blocked.size).lively == 4
+            and work[i].channel.policy.max_loops is not None
+            and loops[i] > work[i].channel.policy.max_loops
+            for i in unit
+        )
+
+    for draw in range(1, MAX_DRAWS):
+        todo = [unit for unit in units if loops_too_much(unit)]
+        if not todo:
+            break
+        order = [i for unit in todo for i in unit]
+        where = {i: n for n, i in enumerate(order)}
+        again = [
+            replace(jobs[i], options=replace(jobs[i].options, seed=redraw_seed(jobs[i].options.seed, draw))) for i in order
+        ]
+        pairs = [(where[unit[0]], where[unit[1]]) for unit in todo if len(unit) == 2]
+        outputs = sampler.detail_many(again, pairs=pairs, workers=workers)
+        for unit in todo:
+            candidates = {i: _finished(work[i].channel, outputs[where[i]], fps[i]) for i in unit}
+            scores = {i: _loops(work[i].channel, candidates[i], fps[i]) for i in unit}
+            for i in unit:
+                draws[i] = draw + 1
+            if max(scores.values()) < max(loops[i] for i in unit):
+                for i in unit:
+                    finals[i], loops[i] = candidates[i], scores[i]
+    return list(zip(finals, draws))
+
+
 def detail_pass(
     channels: Sequence[Channel],
     animations: Sequence[BlendshapeAnimation],
@@ -156,20 +236,14 @@ def detail_pass(
         for w in work
     ]
     coupled = [(p.a, p.b) for p in pairs if p.coupled]
-    outputs = sampler.detail_many(jobs, pairs=coupled, workers=workers, progress=progress)
+    drawn = _draw(work, jobs, coupled, animations, workers=workers, progress=progress)
     partner = {a: b for a, b in coupled} | {b: a for a, b in coupled}
 
     results: dict[int, ChannelResult] = {}
     restored: dict[int, Untouched] = {}
     kept: dict[int, np.ndarray] = {}
-    for n, (w, out) in enumerate(zip(work, outputs)):
+    for n, (w, (final, draws)) in enumerate(zip(work, drawn)):
         ch, anim = w.channel, animations[w.channel.animation]
-        # This form gives strength 1 the sampler's output and 0 the blocked curve exactly
-        # (blocked + s * (out - blocked) is off by an ulp at s = 1).
-        strength = ch.policy.strength
-        if ch.options.effective(ch.blocked.size).lively == 4:  # version 4: the roughness match, before the blend
-            out = sampler.roughness_match(ch.blocked, out, ch.references, anim.fps).curve
-        final = (1.0 - strength) * ch.blocked + strength * np.asarray(out, dtype=np.float64)
         error = strays(ch.blocked, final, ch.policy)
         if error is not None:  # restored: the weights stay as blocked
             restored[w.index] = Untouched(
@@ -183,7 +257,7 @@ def detail_pass(
             channel=ch.plan.channel,
             action_unit=ch.plan.action_unit,
             options=ch.options.effective(ch.blocked.size),
-            strength=strength,
+            strength=ch.policy.strength,
             times=anim.times,
             fps=anim.fps,
             blocked=ch.blocked,
@@ -195,6 +269,7 @@ def detail_pass(
             policy=ch.policy,
             twin=work[partner[n]].channel.plan.channel if n in partner else None,
             source=source,
+            draws=draws,
         )
     twins = tuple(_twin_result(p, work, kept, animations) for p in pairs if p.a in kept and p.b in kept)
     return Pass(results, uncovered, restored, twins)

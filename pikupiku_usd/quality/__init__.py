@@ -48,7 +48,7 @@ from ._measures import (
     reference_jerks,
     third_differences,
 )
-from .channel import ChannelQuality, HoldRun, channel_quality
+from .channel import ChannelQuality, HoldRun, channel_quality, hold_periodicity, worst_periodicity
 from .summary import SUMMARIZED, MetricSummary, QualitySummary, summarize
 from .twins import TwinQuality, TwinsSummary, summarize_twins, twin_quality
 
@@ -76,6 +76,8 @@ __all__ = [
     "in_level_band",
     "ks_distance",
     "periodicity",
+    "hold_periodicity",
+    "worst_periodicity",
     "reference_jerks",
     "summarize",
     "summarize_twins",

@@ -151,6 +151,21 @@ class HoldRun:
     periodicity: float | None
 
 
+def hold_periodicity(blocked: np.ndarray, detailed: np.ndarray, fps: float) -> tuple[HoldRun, ...]:
+    """Every hold run of ``blocked`` of at least ``MIN_HOLD_RUN`` frames, in frame order, with the
+    periodicity of the detail ``detailed - blocked`` over it (:attr:`ChannelQuality.periodicity_runs`)."""
+    b = np.asarray(blocked, dtype=np.float64)
+    deviation = np.asarray(detailed, dtype=np.float64) - b
+    return tuple(
+        HoldRun(start, stop - start, periodicity(deviation[start:stop])) for start, stop in hold_runs(b, fps, MIN_HOLD_RUN)
+    )
+
+
+def worst_periodicity(runs: Sequence[HoldRun]) -> float | None:
+    """The largest periodicity of ``runs``; None when none has one (:attr:`ChannelQuality.periodicity_worst`)."""
+    return max((r.periodicity for r in runs if r.periodicity is not None), default=None)
+
+
 def json_safe(value):
     if value is None or isinstance(value, (bool, int)):
         return value
@@ -225,10 +240,7 @@ def channel_quality(
     reference_jerk = rms(jerks_ref)
     ratio = hold_jerk_ratio(hold_jerk, jerks_ref)
 
-    runs = tuple(
-        HoldRun(start, stop - start, periodicity(deviation[start:stop]))
-        for start, stop in hold_runs(b, fps, MIN_HOLD_RUN)
-    )
+    runs = hold_periodicity(b, s, fps)
     scores = [r.periodicity for r in runs if r.periodicity is not None]
 
     half = steps_ref.size // 2
@@ -271,5 +283,5 @@ def channel_quality(
         reference_steps=int(steps_ref.size),
         periodicity_runs=runs,
         periodicity=float(np.mean(scores)) if scores else None,
-        periodicity_worst=max(scores) if scores else None,
+        periodicity_worst=worst_periodicity(runs),
     )
