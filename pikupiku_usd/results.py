@@ -51,7 +51,9 @@ class ChannelResult:
     ``references`` are the channel's reference curves as loaded (before level match).
     ``twin`` names the channel it was coupled with (docs/algorithm.md rule 7), if any;
     ``source`` says whose curves those are: :data:`REFERENCES` or :data:`BUILT_IN` (rule 8).
-    ``draws`` is how many times the sampler drew it (rule 12: more than 1 when its first draw looped).
+    ``draws`` is how many times the sampler drew it (rule 12: more than 1 when its first draw looped) and
+    ``draw`` which of them it kept (1: the first; draw ``j > 1`` used the seed
+    :func:`pikupiku_usd.pipeline.detail_pass.redraw_seed` of ``options.seed`` and ``j - 1``).
     """
 
     animation: str
@@ -71,6 +73,7 @@ class ChannelResult:
     twin: str | None = None
     source: str = REFERENCES
     draws: int = 1
+    draw: int = 1
 
     @property
     def change(self) -> float:
@@ -170,6 +173,7 @@ def report(summary: RunSummary, provenance: dict[str, Any]) -> dict[str, Any]:
             "twin": r.twin,
             "source": r.source,
             "draws": r.draws,
+            "draw": r.draw,
             "strength": r.strength,
             "range_scale": _json_number(r.range_scale),
             "frames": int(r.times.size),

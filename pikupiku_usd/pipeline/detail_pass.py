@@ -152,8 +152,9 @@ def _draw(
     *,
     workers: int | None,
     progress: ProgressCallback | None,
-) -> list[tuple[np.ndarray, int]]:
-    """Sample and finish every job; rule 12 re-draws what loops. Per job, its output and how many draws it took.
+) -> list[tuple[np.ndarray, int, int]]:
+    """Sample and finish every job; rule 12 re-draws what loops. Per job: its output, how many draws
+    it took and which of them it kept (1: the first).
 
     A unit is a job alone or a coupled pair (drawn together). After each round, a unit is drawn
     again when rule 12 applies to it (lively version 4) and one of its channels' worst hold run,
@@ -166,6 +167,7 @@ def _draw(
     fps = [animations[w.channel.animation].fps for w in work]
     finals = [_finished(w.channel, out, f) for w, out, f in zip(work, outputs, fps)]
     draws = [1] * len(work)
+    chosen = [1] * len(work)
     in_pair = {i for pair in coupled for i in pair}
     units = [tuple(pair) for pair in coupled] + [(i,) for i in range(len(work)) if i not in in_pair]
     units.sort()
@@ -197,8 +199,8 @@ def _draw(
                 draws[i] = draw + 1
             if max(scores.values()) < max(loops[i] for i in unit):
                 for i in unit:
-                    finals[i], loops[i] = candidates[i], scores[i]
-    return list(zip(finals, draws))
+                    finals[i], loops[i], chosen[i] = candidates[i], scores[i], draw + 1
+    return list(zip(finals, draws, chosen))
 
 
 def detail_pass(
@@ -242,7 +244,7 @@ def detail_pass(
     results: dict[int, ChannelResult] = {}
     restored: dict[int, Untouched] = {}
     kept: dict[int, np.ndarray] = {}
-    for n, (w, (final, draws)) in enumerate(zip(work, drawn)):
+    for n, (w, (final, draws, draw)) in enumerate(zip(work, drawn)):
         ch, anim = w.channel, animations[w.channel.animation]
         error = strays(ch.blocked, final, ch.policy)
         if error is not None:  # restored: the weights stay as blocked
@@ -270,6 +272,7 @@ def detail_pass(
             twin=work[partner[n]].channel.plan.channel if n in partner else None,
             source=source,
             draws=draws,
+            draw=draw,
         )
     twins = tuple(_twin_result(p, work, kept, animations) for p in pairs if p.a in kept and p.b in kept)
     return Pass(results, uncovered, restored, twins)
