@@ -21,8 +21,9 @@ and prints four tables:
    frozen hold frames (mean over the detailed channels; the reference's own beside it), the hold
    jerk against the reference's (median over the channels), the periodicity of the hold runs
    (:mod:`pikupiku_usd.quality`: mean and worst over every hold run of 60 frames or more, and how
-   many runs score above 0.7) and the twins' step correlation (mean over the pairs both detailed,
-   from one source or two; the reference's own beside it, where the pair has one).
+   many runs score above 0.7), the twins' step correlation (mean over the pairs both detailed,
+   from one source or two; the reference's own beside it, where the pair has one) and the channels
+   rule 12 drew more than once (``re-drawn``).
 2. **Long holds**: the same columns, with the defaults (version 4) and with ``lively: 3``, on a shot built here
    (:func:`long_hold_shot`: 30 seconds, every channel holding 9 seconds at a low, a middle and a
    high level in turn, two left/right twin pairs), where the sampler must reuse its material;
@@ -173,6 +174,7 @@ class Outcome:
     qualities: tuple[tuple[str, ChannelQuality], ...]  # the detailed channels
     twins: tuple
     fps: float
+    redrawn: int = 0  # channels drawn more than once (rule 12)
 
 
 def detail_sample(files: list[Path] | None, overrides: dict, shot=sample_shot) -> Outcome:
@@ -204,6 +206,7 @@ def detail_sample(files: list[Path] | None, overrides: dict, shot=sample_shot) -
         qualities=tuple((name(r.animation, r.channel), r.quality) for r in done.results),
         twins=done.twins,
         fps=animations[0].fps,
+        redrawn=sum(r.draws > 1 for r in done.results),
     )
 
 
@@ -218,7 +221,7 @@ def _f(value: float | None, digits: int = 3) -> str:
 TAKES_HEADER = (
     "| reference | version | channels from the take / built-in / left | trace mean / worst | off by > 0.3 "
     "| frozen holds (reference) | hold jerk (median) | loops mean / worst (runs > 0.7) "
-    "| twins (reference) |\n|---|---|---|---|---|---|---|---|---|"
+    "| twins (reference) | re-drawn |\n|---|---|---|---|---|---|---|---|---|---|"
 )
 
 
@@ -246,7 +249,7 @@ def takes_row(label: str, version: str, outcome: Outcome) -> str:
         f"| {label} | {version} | {len(outcome.sources) - built_in} / {built_in} / {left}{f' ({reasons})' if reasons else ''} "
         f"| {_f(float(np.mean(errors)))} / {_f(float(np.max(errors)))} | {sum(e > OFF for e in errors)} "
         f"| {_f(frozen)} ({_f(frozen_ref)}) | {_f(summary['hold_jerk_ratio'].median, 2)} | {loops_text(outcome.qualities)} "
-        f"| {twin_text} |"
+        f"| {twin_text} | {outcome.redrawn} |"
     )
 
 
