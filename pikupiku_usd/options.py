@@ -25,7 +25,7 @@ MODES = ("lively", "paper")
 RANGES = ("match", "reference")
 #: The default of ``range`` in each mode.
 RANGE_BY_MODE = {"lively": "match", "paper": "reference"}
-#: Versions of lively mode's rules (docs/algorithm.md): 3 (rules 1-8) and 4 (adds rules 9-11: the guard's tenure
+#: Versions of lively mode's rules (docs/algorithm.md): 3 (rules 1-8) and 4 (adds rules 9-12: the guard's tenure
 #: drawn at every step, drift removal, the roughness match); ``lively: 3`` gives version 3's output bit for bit.
 LIVELY_VERSIONS = (3, 4)
 #: The default version of lively mode's rules.
