@@ -47,7 +47,7 @@ def _worst(result) -> float:
 
 @pytest.fixture(scope="module")
 def runs():
-    return {"off": _run({"max_loops": None}), "low": _run({"max_loops": LOW})}
+    return {"off": _run({"max_loops": "none"}), "low": _run({"max_loops": LOW})}
 
 
 def test_channels_whose_first_draw_loops_are_redrawn_and_the_report_says_so(runs):
@@ -112,7 +112,7 @@ def test_redraws_do_not_depend_on_the_workers(runs):
 
 
 def test_lively_3_ignores_the_rule():
-    _, off = _run({"lively": 3, "max_loops": None})
+    _, off = _run({"lively": 3, "max_loops": "none"})
     _, low = _run({"lively": 3, "max_loops": 0.05})
     assert off.keys() == low.keys()
     for key in off:
@@ -165,3 +165,19 @@ def test_a_bad_limit_in_the_map_names_the_option(value):
     with pytest.raises(MappingError) as error:
         parse_map(f"version: 1\ndefaults:\n  max_loops: {value}\nchannels: {{}}\n", label="m.yaml")
     assert "max_loops" in str(error.value)
+
+
+def test_redraws_warn_no_more_than_the_first_draw():
+    # a window longer than the sample's 151-frame curves makes the sampler warn of every channel
+    def warned(limit):
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            done = detail_animations(formats.read(SAMPLE), load_map(MAP),
+                                     RunOptions(sampler={"window": 161, "max_trace": "none", "max_loops": limit}))
+        return [str(w.message) for w in caught], sum(r.draws > 1 for r in done.results)
+
+    once, none_redrawn = warned("none")
+    again, redrawn = warned(0.3)
+    assert none_redrawn == 0 and redrawn > 0
+    assert sum("fewer than window=161" in m for m in once) == 32
+    assert again == once

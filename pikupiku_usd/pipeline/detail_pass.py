@@ -191,7 +191,9 @@ def _draw(
             replace(jobs[i], options=replace(jobs[i].options, seed=redraw_seed(jobs[i].options.seed, draw))) for i in order
         ]
         pairs = [(where[unit[0]], where[unit[1]]) for unit in todo if len(unit) == 2]
-        outputs = sampler.detail_many(again, pairs=pairs, workers=workers)
+        with warnings.catch_warnings():  # the first draw warned of these channels; only their seeds differ
+            warnings.simplefilter("ignore", PikupikuWarning)
+            outputs = sampler.detail_many(again, pairs=pairs, workers=workers)
         for unit in todo:
             candidates = {i: _finished(work[i].channel, outputs[where[i]], fps[i]) for i in unit}
             scores = {i: _loops(work[i].channel, candidates[i], fps[i]) for i in unit}
