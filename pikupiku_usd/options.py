@@ -116,7 +116,7 @@ class ChannelPolicy:
     strength: float = _option(1.0, "blend of the result: 1 the detailed curve, 0 the blocked curve")
     coverage: str = _option("skip", "skip: leave a channel the references do not move (or need scaled > 3x) as blocked; detail: detail it anyway")
     max_trace: float | None = _option(0.15, "restore a channel whose RMS distance to the blocking exceeds this fraction of its range ('none': off)")
-    max_loops: float | None = _option(0.65, "lively 4: re-draw a channel (a coupled twin pair together) whose worst hold run's periodicity exceeds this, with the next derived seeds, up to MAX_DRAWS draws in all, keeping the least periodic ('none': off)")
+    max_loops: float | None = _option(0.65, f"lively 4: draw again a channel (a coupled twin pair together) whose worst hold run's periodicity exceeds this, with derived seeds, up to {MAX_DRAWS} draws in all, keeping the least periodic ('none': off)")
     couple: str | None = _option(None, "twins: detail left/right twins together where their blocking agrees; none: each alone (default: twins in lively, none in paper)")
     fallback: str = _option(BUILT_IN_FALLBACK, "builtin: detail a channel the references leave as blocked (still, scale, trace) once more against the built-in take; none: leave it")
 
