@@ -248,10 +248,7 @@ def test_a_fresh_process_without_the_extension_runs_numba(tmp_path):
         "assert (detail(b, r) == detail_brute_force(b, r)).all()\n"
         "print(_engine.engine())\n"
     )
-    env = {key: value for key, value in os.environ.items() if key != _engine.ENGINE_VARIABLE}
-    done = subprocess.run([sys.executable, "-c", code], cwd=REPO, env=env, capture_output=True, text=True, timeout=600)
-    assert done.returncode == 0, done.stderr
-    assert done.stdout.strip() == "numba"
+    assert _fresh_process(code) == "numba"
 
 
 def test_a_bad_engine_name_is_a_one_line_error(monkeypatch):
@@ -291,7 +288,12 @@ def test_the_c_engine_does_not_import_numba(ckernel):
         "assert all((x == y).all() for x, y in zip([c[0], *c[1], c[2]], [n[0], *n[1], n[2]]))\n"
         "print('ok')\n"
     )
+    assert _fresh_process(code) == "ok"
+
+
+def _fresh_process(code: str) -> str:
+    """What ``code`` prints, run in a fresh Python with no engine chosen by the environment."""
     env = {key: value for key, value in os.environ.items() if key != _engine.ENGINE_VARIABLE}
     done = subprocess.run([sys.executable, "-c", code], cwd=REPO, env=env, capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr
-    assert done.stdout.strip() == "ok"
+    return done.stdout.strip()
