@@ -69,11 +69,13 @@ def roughness_match(
 ) -> RoughnessMatch:
     """Version 4's finish of one sampled channel: drift removal, then the least smoothing of ``ladder`` that reaches ``target``.
 
-    ``d = s - b``; ``d1 = d - smooth(d, drift)``. The ratio of a curve is
+    ``d = s - b``; ``d1 = d - smooth(d, drift)``; every curve below is clipped to
+    ``[min(0, b.min(), s.min()), max(1, b.max(), s.max())]`` (a weight's range, or the wider one
+    the blocking or the sampled curve already use) before its ratio is measured. The ratio of a curve is
     :attr:`pikupiku_usd.quality.ChannelQuality.hold_jerk_ratio` against ``references`` (the
     channel's curves as loaded) at ``fps``. When ``b + d1``'s ratio is undefined (no run of 4
     hold frames, too few reference runs) or at most ``target``, the result is ``b + d1``;
-    otherwise ``b + smooth(d1, w)`` for the first ``w`` of ``ladder`` whose ratio is at most
+    otherwise (clipped) ``b + smooth(d1, w)`` for the first ``w`` of ``ladder`` whose ratio is at most
     ``target``, or the last ``w`` when none is.
     """
     from pikupiku_usd.quality import hold_frames, hold_jerk_ratio, reference_jerks, third_differences
@@ -88,14 +90,20 @@ def roughness_match(
     def ratio(curve: np.ndarray) -> float | None:
         return hold_jerk_ratio(rms(third_differences(curve, holds)), jerks_ref)
 
-    curve = b + detail
+    # The finish never takes a weight out of 0 .. 1 (or the wider range the blocking or the sampled
+    # curve already use). Without this, drift removal and smoothing dip a curve that rests at 0 to
+    # -0.0004: a weight Blender clamps to 0 and a rig may show as an inverted shape.
+    s = np.asarray(sampled, dtype=np.float64)
+    low = min(0.0, b.min(), s.min()) if b.size else 0.0
+    high = max(1.0, b.max(), s.max()) if b.size else 1.0
+    curve = np.clip(b + detail, low, high)
     first = ratio(curve)
     width = 0.0
     if first is not None and first > target:
         for width in ladder:
             if width == 0:
                 continue
-            curve = b + smooth(detail, width)
+            curve = np.clip(b + smooth(detail, width), low, high)
             found = ratio(curve)
             if found is not None and found <= target:
                 break
