@@ -162,6 +162,26 @@ def test_both_engines_equal_brute_force_on_long_references(seed, kind, window, k
                          **{key: value for key, value in mode.items() if key != "mode"})
 
 
+@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 2**32 - 1), copies=st.integers(2, 6), kind=st.sampled_from(["walk", "holds", "rest"]),
+       mode=st.sampled_from([{"mode": "paper"}, {"mode": "lively"}, {"mode": "lively", "guard": 200},
+                             {"mode": "lively", "guard": 40, "band": 0.05}]))
+def test_both_engines_equal_brute_force_on_a_library_of_copies(seed, copies, kind, mode):
+    # A library holding the same take several times: equal patches, each with earlier equals
+    # the search may skip it for, unless the guard or the band leaves those out. The blocked
+    # curve is a stretch of the take a little off (the copies tie, at a distance > 0), or not.
+    rng = np.random.default_rng(seed)
+    take = _structured(rng, int(rng.integers(300, 800)), kind)
+    references = [take] * copies + [_structured(rng, 200, kind)]
+    start = int(rng.integers(0, take.size - 120))
+    blocked = take[start : start + 120] + 0.013 if rng.random() < 0.7 else _structured(rng, 120, kind)
+    assert_all_equal(detail, detail_brute_force, blocked, references, window=15, k=1, seed=seed, **mode)
+    if mode["mode"] == "lively":
+        assert_all_equal(detail_twins, detail_twins_brute_force, blocked, _twin(rng, blocked, "near"), references,
+                         references, window=15, k=1, seed=seed,
+                         **{key: value for key, value in mode.items() if key != "mode"})
+
+
 @pytest.mark.refdata
 @pytest.mark.parametrize(
     "mode", [{"mode": "paper"}, {"mode": "lively"}, {"mode": "lively", "k": 3, "seed": 7}, {"mode": "lively", "lively": 3, "k": 3, "seed": 2}]

@@ -65,6 +65,7 @@ typedef struct { /* _index.Index */
     const double *sorted_sums; /* (R, 2, 2, P) */
     i64 n_patches;
     const double *sum_slack; /* (C,) */
+    const i64 *same; /* (C, S) */
 } Index;
 
 typedef struct { /* _search.Rule */
@@ -340,6 +341,17 @@ static i64 exact_ties(const Refs *r, const double *window, i64 n, const double *
     return count;
 }
 
+/* _has_equal */
+static inline int has_equal(const Refs *r, const Index *env, i64 q, const Rule *rule, i64 c0, i64 c1) {
+    const i64 p = env->same[c0 * env->n_sums + q];
+    if (p < 0)
+        return 0;
+    for (i64 c = c0 + 1; c < c1; c++)
+        if (env->same[c * env->n_sums + q] != p)
+            return 0;
+    return !excluded(r, p, rule, c0, c1);
+}
+
 /* _sum_band: returns the count; *done as its second result */
 static i64 sum_band(const Refs *r, const double *window, i64 n, const double *weights, const i64 *order, i64 n_order,
                     const Index *env, const Rule *rule, i64 c0, i64 c1, i64 seed_q, const Best *b, i64 count, double limit,
@@ -413,6 +425,8 @@ static i64 sum_band(const Refs *r, const double *window, i64 n, const double *we
                 bound += fabs(SUMS(env, c, 0)[q] - x[c - c0][0]) + fabs(SUMS(env, c, 1)[q] - x[c - c0][1]);
         }
         if (bound > limit + slack || q == seed_q)
+            continue;
+        if (k == 1 && has_equal(r, env, q, rule, c0, c1))
             continue;
         if (abandons(r, q, window, n, weights, order, n_order, 0.0, limit, c0, c1) || excluded(r, q, rule, c0, c1))
             continue;
@@ -1030,9 +1044,9 @@ static int parse_terms(Held *held, PyObject *o, Terms *t) {
 }
 
 static int parse_index(Held *held, PyObject *o, Index *e) {
-    npy_intp dc[3], df[3], ds[3], dp[3];
+    npy_intp dc[3], df[3], ds[3], dp[3], dm[2];
     PyObject *f;
-    if (!(f = field(o, 0, 11, "env")) || !(e->lo_c = array(held, f, NPY_FLOAT64, 3, dc, 0, "env.lo_coarse")) ||
+    if (!(f = field(o, 0, 12, "env")) || !(e->lo_c = array(held, f, NPY_FLOAT64, 3, dc, 0, "env.lo_coarse")) ||
         !(e->hi_c = array(held, PyTuple_GET_ITEM(o, 1), NPY_FLOAT64, 3, NULL, 0, "env.hi_coarse")) ||
         !(e->lo_f = array(held, PyTuple_GET_ITEM(o, 2), NPY_FLOAT64, 3, df, 0, "env.lo_fine")) ||
         !(e->hi_f = array(held, PyTuple_GET_ITEM(o, 3), NPY_FLOAT64, 3, NULL, 0, "env.hi_fine")) ||
@@ -1041,13 +1055,18 @@ static int parse_index(Held *held, PyObject *o, Index *e) {
         !(e->sums = array(held, PyTuple_GET_ITEM(o, 7), NPY_FLOAT64, 3, ds, 0, "env.sums")) ||
         !(e->by_sum = array(held, PyTuple_GET_ITEM(o, 8), NPY_INT64, 3, dp, 0, "env.by_sum")) ||
         !(e->sorted_sums = array(held, PyTuple_GET_ITEM(o, 9), NPY_FLOAT64, 4, NULL, 0, "env.sorted_sums")) ||
-        !(e->sum_slack = array(held, PyTuple_GET_ITEM(o, 10), NPY_FLOAT64, 1, NULL, 0, "env.sum_slack")))
+        !(e->sum_slack = array(held, PyTuple_GET_ITEM(o, 10), NPY_FLOAT64, 1, NULL, 0, "env.sum_slack")) ||
+        !(e->same = array(held, PyTuple_GET_ITEM(o, 11), NPY_INT64, 2, dm, 0, "env.same")))
         return 0;
     e->n_coarse = dc[2];
     e->n_fine = df[2];
     e->n_rows = ds[0];
     e->n_sums = ds[2];
     e->n_patches = dp[2];
+    if (dm[1] != e->n_sums) {
+        PyErr_SetString(PyExc_ValueError, "_ckernel: env.same must have a patch start's row per channel");
+        return 0;
+    }
     return 1;
 }
 

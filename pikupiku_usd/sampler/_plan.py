@@ -249,7 +249,7 @@ def plan(blocked, references, *, window, alpha, sigma, k, mode, guard, range, ba
     scale = 1.0
     if matched:  # over every reference, the short ones too
         pool, scale = _match_levels(pool, curve, place)
-    usable = tuple(r for r in np.split(pool, ends[:-1]) if r.size >= window)
+    usable = tuple(pool[end - size : end] for end, size in zip(ends.tolist(), sizes.tolist()) if size >= window)
     values = pool if len(usable) == sizes.size else np.concatenate(usable)
 
     lowest = min(float(curve.min()), float(values.min()))

@@ -298,6 +298,20 @@ def _exact_ties(ref, window, weights, env, rule, c0, c1, seed_q, k, best_d, best
 
 
 @njit(cache=True, nogil=True)
+def _has_equal(ref, same, q, rule, c0, c1):
+    # True if an earlier patch equal to q in every channel c0 .. c1-1 (Index.same) is a
+    # candidate: as near as q and first by index, it wins over q; and it is visited too
+    # (equal sums), or shut out by the same bound, or wins over q by the same test.
+    p = same[c0, q]
+    if p < 0:
+        return False
+    for c in range(c0 + 1, c1):
+        if same[c, q] != p:
+            return False
+    return not excluded(ref, p, rule, c0, c1)
+
+
+@njit(cache=True, nogil=True)
 def _sum_band(ref, window, weights, order, env, rule, c0, c1, seed_q, k, best_d, best_i, count, limit):
     # The part sums' band (step 2): by the triangle inequality a patch's distance is at
     # least |sum_left - x_left| + |sum_right - x_right| (each channel searched, its
@@ -360,6 +374,8 @@ def _sum_band(ref, window, weights, order, env, rule, c0, c1, seed_q, k, best_d,
             for c in range(c0, c1):
                 bound += abs(env.sums[c, 0, q] - x[c - c0, 0]) + abs(env.sums[c, 1, q] - x[c - c0, 1])
         if bound > limit + slack or q == seed_q:
+            continue
+        if k == 1 and _has_equal(ref, env.same, q, rule, c0, c1):
             continue
         if _abandons(ref, q, window, weights, order, 0.0, limit, c0, c1) or excluded(ref, q, rule, c0, c1):
             continue

@@ -87,8 +87,7 @@ def level_match(blocked: Sequence[float] | np.ndarray, references: Sequence[Sequ
     values = np.concatenate(pool) if pool else np.empty(0)
     if curve.size == 0 or values.size == 0:
         return LevelMatch(0.0, 0.0, 0.0, 0.0, 1.0, 1.0, False)
-    lo_r = float(np.percentile(values, LOW_PERCENTILE))
-    hi_r = float(np.percentile(values, HIGH_PERCENTILE))
+    lo_r, hi_r = (float(p) for p in np.percentile(values, (LOW_PERCENTILE, HIGH_PERCENTILE)))  # one partition for both
     lo_b, hi_b = float(curve.min()), float(curve.max())
     new_lo = min(lo_r, lo_b)
     with np.errstate(over="ignore"):
