@@ -31,7 +31,9 @@ typedef int64_t i64;
 #define MARGIN 1e-10
 #define TINY 1e-300
 #define BAND_SHARE 8
+#define JOINT_SHARE 2
 #define HEAD 4
+#define SUM_PROBES 16
 /* _index.py's SUM_SLACK. */
 #define SUM_SLACK 1e-12
 /* _kernel.py's _SEED_PROBES, _NO_GUARD. */
@@ -405,7 +407,7 @@ static i64 sum_band(const Refs *r, const double *window, i64 n, const double *we
             }
         }
     }
-    if ((last - first) * BAND_SHARE > n_patches) {
+    if ((last - first) * (n_channels > 1 ? JOINT_SHARE : BAND_SHARE) > n_patches) {
         *done = 0;
         return count;
     }
@@ -446,6 +448,35 @@ static i64 seeded(const Refs *r, const double *window, const Terms *terms, i64 k
     return count;
 }
 
+/* _probe */
+static i64 probe(const Refs *r, const double *window, i64 n, const double *weights, const Index *env, const Rule *rule,
+                 i64 c0, i64 c1) {
+    const i64 half = (n - 1) / 2;
+    double a = 0.0, bb = 0.0;
+    for (i64 j = 0; j < n; j++) {
+        if (j < half)
+            a += weights[j] * window[c0 * n + j];
+        else
+            bb += weights[j] * window[c0 * n + j];
+    }
+    const double *keys = SORTED(env, c0, 0, 0);
+    const double *others = SORTED(env, c0, 0, 1);
+    const i64 *patches = BY_SUM(env, c0, 0);
+    const i64 mid = searchsorted_left(keys, env->n_patches, a);
+    i64 found = -1;
+    double least = INFINITY;
+    const i64 from = mid - SUM_PROBES > 0 ? mid - SUM_PROBES : 0;
+    const i64 to = mid + SUM_PROBES < env->n_patches ? mid + SUM_PROBES : env->n_patches;
+    for (i64 idx = from; idx < to; idx++) {
+        const double bound = fabs(keys[idx] - a) + fabs(others[idx] - bb);
+        if (bound < least && !excluded(r, patches[idx], rule, c0, c1)) {
+            least = bound;
+            found = patches[idx];
+        }
+    }
+    return found;
+}
+
 /* seeded_band */
 static i64 seeded_band(const Refs *r, const double *window, const Terms *terms, i64 kind, const Index *env,
                        const Rule *rule, i64 c0, i64 c1, i64 seed_q, const Best *b, int *done) {
@@ -453,12 +484,18 @@ static i64 seeded_band(const Refs *r, const double *window, const Terms *terms, 
     const double *weights = terms->weights + kind * n;
     const i64 *order = terms->order + kind * n;
     const i64 n_order = terms->count[kind];
-    const i64 count = seeded(r, window, terms, kind, c0, c1, seed_q, b);
+    i64 count = seeded(r, window, terms, kind, c0, c1, seed_q, b);
     *done = 0;
-    if (count < b->k || n_order == 0)
+    if (n_order == 0 || kind != env->sums_kind)
         return count;
-    if (kind != env->sums_kind)
-        return count;
+    if (count < b->k) { /* no seed, k = 1: a candidate near the window by the part sums */
+        if (b->k > 1)
+            return count;
+        seed_q = probe(r, window, n, weights, env, rule, c0, c1);
+        if (seed_q < 0)
+            return count;
+        count = insert(b->best_d, b->best_i, count, b->k, distance(r, seed_q, window, n, weights, c0, c1), seed_q);
+    }
     const double limit = b->best_d[b->k - 1] * (1.0 + MARGIN) + TINY;
     return sum_band(r, window, n, weights, order, n_order, env, rule, c0, c1, seed_q, b, count, limit, done);
 }

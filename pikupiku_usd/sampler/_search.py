@@ -20,6 +20,8 @@ The search, per choice
    out, the first candidate of the next few patches, else ``q``, else none) is
    evaluated first. Its left part is the synthesized past itself, so it is nearly
    always the winner, and it gives a tight k-th best distance (the *limit*) at once.
+   An inner step with none (and k = 1) takes instead the candidate of least sums bound
+   (step 2) among the ``2 * SUM_PROBES`` patches whose left sums are nearest the window's.
 2. Part sums band (inner steps: lively's kind 0, the paper's scan; once k patches are
    known): by the triangle inequality a patch's distance is at least
    ``|sum_left - x_left| + |sum_right - x_right|``, the weighted sums of its left part
@@ -28,7 +30,8 @@ The search, per choice
    their left sum and, apart, by their right sum, the other part's sum beside each;
    for twins, the pair's sums too (each part added over both twins, for joint steps).
    Of these, the band within the limit (give or take the slack below) that holds
-   fewest patches is read in order when it holds at most ``1 / BAND_SHARE`` of them;
+   fewest patches is read in order when it holds at most ``1 / BAND_SHARE`` of them
+   (``1 / JOINT_SHARE`` in a joint step);
    the patches whose sums bound passes are visited with early abandoning, and the
    search ends there. This is what keeps the cost of a step from growing as fast as
    the reference: a window that is a piece of real motion has few patches with both
@@ -38,6 +41,8 @@ The search, per choice
    whose left sum is exactly the window's, sorted by index, is read instead, up to the
    k-th best's index. Otherwise (wide bands: a window near rest whose sums many
    patches share), and for the steps at the ends, the block search below runs.
+   The band skips a patch equal to an earlier one that is a candidate (``Index.same``):
+   that one is as near, first by index, and in the band too.
 3. Coarse blocks of ``span_coarse`` consecutive starts: a lower bound for each,
    ``sum_j w_j * max(0, lo[j] - W_j, W_j - hi[j])`` from the index's block envelopes
    (sliding minima/maxima of the reference), computed for all blocks at once
@@ -145,8 +150,13 @@ _MARGIN = 1e-10
 _TINY = 1e-300
 #: Visit a band of part sums (and lively mode's band) when it holds at most 1 / BAND_SHARE of the patches.
 BAND_SHARE = 8
+#: ... of a joint step of twins: 1 / JOINT_SHARE (the block search costs twice as much there; tuned on
+#: bench_sampler's library growth).
+JOINT_SHARE = 2
 #: Terms (heaviest weights) summed for whole fine blocks of patches at once.
 HEAD = 4
+#: Patches each side of the window's left sum tried as the seed of a step that has none.
+SUM_PROBES = 16
 
 
 @njit(cache=True, nogil=True)
@@ -317,7 +327,7 @@ def _sum_band(ref, window, weights, order, env, rule, c0, c1, seed_q, k, best_d,
     # least |sum_left - x_left| + |sum_right - x_right| (each channel searched, its
     # window's sums x), so within the limit, give or take the slack, each of its sums
     # lies within limit + slack of the window's, in every channel. When that band of the
-    # (channel, part) where it is narrowest holds at most 1 / BAND_SHARE of the patches,
+    # (channel, part) where it is narrowest holds at most 1 / BAND_SHARE of the patches (JOINT_SHARE),
     # the patches in it are visited (their sums first, read in order, then early
     # abandoning) and the search is done; else nothing is, and (count, False) is returned.
     # A joint step of twins (two channels) has a third row: the pair's sums, each part's
@@ -357,7 +367,7 @@ def _sum_band(ref, window, weights, order, env, rule, c0, c1, seed_q, k, best_d,
             hi = np.searchsorted(env.sorted_sums[c, side, 0], x[row, side] + radius, side="right")
             if hi - lo < last - first:
                 first, last, by, part = lo, hi, c, side
-    if (last - first) * BAND_SHARE > n_patches:
+    if (last - first) * (JOINT_SHARE if n_channels > 1 else BAND_SHARE) > n_patches:
         return count, False
     keys = env.sorted_sums[by, part, 0]
     others = env.sorted_sums[by, part, 1]
@@ -397,6 +407,32 @@ def _seeded(ref, window, terms, kind, c0, c1, seed_q, k, best_d, best_i):
 
 
 @njit(cache=True, nogil=True)
+def _probe(ref, window, weights, env, rule, c0, c1):
+    # Of the 2 * SUM_PROBES patches whose left sums (channel c0's) are nearest the
+    # window's, the candidate of the least sums bound (the first of equal ones); -1: none.
+    half = (window.shape[1] - 1) // 2
+    a = 0.0
+    b = 0.0
+    for j in range(window.shape[1]):
+        if j < half:
+            a += weights[j] * window[c0, j]
+        else:
+            b += weights[j] * window[c0, j]
+    keys = env.sorted_sums[c0, 0, 0]
+    others = env.sorted_sums[c0, 0, 1]
+    patches = env.by_sum[c0, 0]
+    mid = np.searchsorted(keys, a, side="left")
+    found = -1
+    least = np.inf
+    for idx in range(max(0, mid - SUM_PROBES), min(keys.size, mid + SUM_PROBES)):
+        bound = abs(keys[idx] - a) + abs(others[idx] - b)
+        if bound < least and not excluded(ref, patches[idx], rule, c0, c1):
+            least = bound
+            found = patches[idx]
+    return found
+
+
+@njit(cache=True, nogil=True)
 def seeded_band(ref, valid, window, terms, kind, env, rule, c0, c1, seed_q, k, best_d, best_i):
     """The search's steps 1 and 2: the seed, then the part sums band when it is narrow; returns ``(count, done)``.
 
@@ -409,10 +445,19 @@ def seeded_band(ref, valid, window, terms, kind, env, rule, c0, c1, seed_q, k, b
     weights, order, count = _seeded(ref, window, terms, kind, c0, c1, seed_q, k, best_d, best_i)
     # No non-zero weight (a left part whose falloff underflows, sigma < ~0.026, with
     # alpha = 1 or in the finish): every distance is 0, no band to search.
-    if count < k or order.size == 0:
+    if order.size == 0 or kind != env.sums_kind:
         return count, False
-    if kind != env.sums_kind:
-        return count, False
+    if count < k:
+        # No seed (lively mode: the guard or the band left out the previous patch's
+        # successors), k = 1: a candidate near the window by the part sums instead. Any
+        # candidate may be the first entered; should the block search follow, it enters
+        # this one again, which leaves the one best as it is.
+        if k > 1:
+            return count, False
+        seed_q = _probe(ref, window, weights, env, rule, c0, c1)
+        if seed_q < 0:
+            return count, False
+        count = _insert(best_d, best_i, count, k, _distance(ref, seed_q, window, weights, c0, c1), seed_q)
     limit = best_d[k - 1] * (1.0 + _MARGIN) + _TINY
     return _sum_band(ref, window, weights, order, env, rule, c0, c1, seed_q, k, best_d, best_i, count, limit)
 
