@@ -168,7 +168,7 @@ def test_both_engines_equal_brute_force_on_long_references(seed, kind, window, k
                              {"mode": "lively", "guard": 40, "band": 0.05}]))
 def test_both_engines_equal_brute_force_on_a_library_of_copies(seed, copies, kind, mode):
     # A library holding the same take several times: equal patches, each with earlier equals
-    # the search may skip it for, unless the guard or the band leaves those out. The blocked
+    # the band skips it for, unless the guard or the band leaves those out. The blocked
     # curve is a stretch of the take a little off (the copies tie, at a distance > 0), or not.
     rng = np.random.default_rng(seed)
     take = _structured(rng, int(rng.integers(300, 800)), kind)

@@ -16,7 +16,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from pikupiku_usd.sampler import detail, detail_brute_force, detail_twins, detail_twins_brute_force
-from pikupiku_usd.sampler._index import block_envelopes, build, by_value, coarser_envelopes, part_sums
+from pikupiku_usd.sampler._index import block_envelopes, by_value, coarser_envelopes, part_sums
 
 
 @settings(max_examples=200, deadline=None)
@@ -104,34 +104,6 @@ def test_part_sums_of_a_patch_equal_to_the_window_are_its_own_bit_for_bit():
             else:
                 right += weights[j] * ref[0, q + j]
         assert sums[0, 0, q] == left and sums[0, 1, q] == right
-
-
-@settings(max_examples=60, deadline=None)
-@given(seed=st.integers(0, 2**32 - 1), copies=st.integers(1, 4), twins=st.booleans())
-def test_same_names_only_earlier_equal_patches_and_finds_copies(seed, copies, twins):
-    rng = np.random.default_rng(seed)
-    take = np.where(rng.random(200) < 0.5, 0.0, np.round(rng.random(200), 1))  # rest and a few levels
-    ref = np.tile(take, copies)[None]
-    if twins:
-        ref = np.vstack([ref, np.where(rng.random(ref.shape[1]) < 0.2, 0.3, ref[0])])
-    n = 15
-    valid = np.ones(ref.shape[1] - n + 1, np.bool_)
-    valid[rng.integers(0, valid.size, 20)] = False
-    env = build(np.ascontiguousarray(ref), valid, n, np.linspace(0.1, 1.0, n), 0)
-    named = 0
-    for row in range(env.same.shape[0]):
-        channels = range(ref.shape[0]) if row == ref.shape[0] else [row]
-        for q in range(valid.size):
-            p = env.same[row, q]
-            if not valid[q]:
-                assert p == -1
-            elif p >= 0:
-                named += 1
-                assert p < q and valid[p]
-                assert all(np.array_equal(ref[c, p : p + n], ref[c, q : q + n]) for c in channels)
-    if copies > 1 and not twins:  # every patch of a later copy equals one of the first (shifted by the take)
-        later = np.flatnonzero(valid[take.size :]) + take.size
-        assert (env.same[0, later] >= 0).mean() > 0.5 and named >= later.size // 2
 
 
 def _stressed(rng, kind, size):

@@ -67,7 +67,6 @@ typedef struct { /* _index.Index */
     const double *sorted_sums; /* (R, 2, 2, P) */
     i64 n_patches;
     const double *sum_slack; /* (C,) */
-    const i64 *same; /* (C, S) */
 } Index;
 
 typedef struct { /* _search.Rule */
@@ -343,15 +342,13 @@ static i64 exact_ties(const Refs *r, const double *window, i64 n, const double *
     return count;
 }
 
-/* _has_equal */
-static inline int has_equal(const Refs *r, const Index *env, i64 q, const Rule *rule, i64 c0, i64 c1) {
-    const i64 p = env->same[c0 * env->n_sums + q];
-    if (p < 0)
-        return 0;
-    for (i64 c = c0 + 1; c < c1; c++)
-        if (env->same[c * env->n_sums + q] != p)
-            return 0;
-    return !excluded(r, p, rule, c0, c1);
+/* _equal */
+static inline int equal(const Refs *r, i64 p, i64 q, i64 n, i64 c0, i64 c1) {
+    for (i64 c = c0; c < c1; c++)
+        for (i64 j = 0; j < n; j++)
+            if (r->ref[c * r->L + p + j] != r->ref[c * r->L + q + j])
+                return 0;
+    return 1;
 }
 
 /* _sum_band: returns the count; *done as its second result */
@@ -428,7 +425,9 @@ static i64 sum_band(const Refs *r, const double *window, i64 n, const double *we
         }
         if (bound > limit + slack || q == seed_q)
             continue;
-        if (k == 1 && has_equal(r, env, q, rule, c0, c1))
+        /* equal to the patch before it here (equal sums: neighbours), a candidate: loses to it */
+        if (k == 1 && idx > first && keys[idx] == keys[idx - 1] && others[idx] == others[idx - 1] &&
+            equal(r, patches[idx - 1], q, n, c0, c1) && !excluded(r, patches[idx - 1], rule, c0, c1))
             continue;
         if (abandons(r, q, window, n, weights, order, n_order, 0.0, limit, c0, c1) || excluded(r, q, rule, c0, c1))
             continue;
@@ -1081,9 +1080,9 @@ static int parse_terms(Held *held, PyObject *o, Terms *t) {
 }
 
 static int parse_index(Held *held, PyObject *o, Index *e) {
-    npy_intp dc[3], df[3], ds[3], dp[3], dm[2];
+    npy_intp dc[3], df[3], ds[3], dp[3];
     PyObject *f;
-    if (!(f = field(o, 0, 12, "env")) || !(e->lo_c = array(held, f, NPY_FLOAT64, 3, dc, 0, "env.lo_coarse")) ||
+    if (!(f = field(o, 0, 11, "env")) || !(e->lo_c = array(held, f, NPY_FLOAT64, 3, dc, 0, "env.lo_coarse")) ||
         !(e->hi_c = array(held, PyTuple_GET_ITEM(o, 1), NPY_FLOAT64, 3, NULL, 0, "env.hi_coarse")) ||
         !(e->lo_f = array(held, PyTuple_GET_ITEM(o, 2), NPY_FLOAT64, 3, df, 0, "env.lo_fine")) ||
         !(e->hi_f = array(held, PyTuple_GET_ITEM(o, 3), NPY_FLOAT64, 3, NULL, 0, "env.hi_fine")) ||
@@ -1092,18 +1091,13 @@ static int parse_index(Held *held, PyObject *o, Index *e) {
         !(e->sums = array(held, PyTuple_GET_ITEM(o, 7), NPY_FLOAT64, 3, ds, 0, "env.sums")) ||
         !(e->by_sum = array(held, PyTuple_GET_ITEM(o, 8), NPY_INT64, 3, dp, 0, "env.by_sum")) ||
         !(e->sorted_sums = array(held, PyTuple_GET_ITEM(o, 9), NPY_FLOAT64, 4, NULL, 0, "env.sorted_sums")) ||
-        !(e->sum_slack = array(held, PyTuple_GET_ITEM(o, 10), NPY_FLOAT64, 1, NULL, 0, "env.sum_slack")) ||
-        !(e->same = array(held, PyTuple_GET_ITEM(o, 11), NPY_INT64, 2, dm, 0, "env.same")))
+        !(e->sum_slack = array(held, PyTuple_GET_ITEM(o, 10), NPY_FLOAT64, 1, NULL, 0, "env.sum_slack")))
         return 0;
     e->n_coarse = dc[2];
     e->n_fine = df[2];
     e->n_rows = ds[0];
     e->n_sums = ds[2];
     e->n_patches = dp[2];
-    if (dm[1] != e->n_sums) {
-        PyErr_SetString(PyExc_ValueError, "_ckernel: env.same must have a patch start's row per channel");
-        return 0;
-    }
     return 1;
 }
 

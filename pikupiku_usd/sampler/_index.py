@@ -39,7 +39,6 @@ class Index(NamedTuple):
     by_sum: np.ndarray  # (R, 2, patches) the valid patches q by their left sum, by their right sum (ascending, ties by q)
     sorted_sums: np.ndarray  # (R, 2, 2, patches) [r, part, i]: in the order by_sum[r, part], the sum of that part, the other's
     sum_slack: np.ndarray  # (C,) SUM_SLACK * sum_j w_j * max|ref[c]|: the sums' rounding, and more
-    same: np.ndarray  # (C, starts) int64 an earlier valid patch of channel c equal to patch q value for value (-1: none known)
 
 
 @njit(cache=True, nogil=True)
@@ -226,27 +225,6 @@ def _by_sums(sums: np.ndarray, patches: np.ndarray) -> tuple[np.ndarray, np.ndar
     return by_sum, sorted_sums
 
 
-def same_patches(ref: np.ndarray, window: int, by_sum: np.ndarray, sorted_sums: np.ndarray, n_starts: int) -> np.ndarray:
-    """``Index.same``: for each channel and valid patch q, an earlier valid patch equal to it value for value (-1: none found).
-
-    Equal patches have equal part sums bit for bit (the same products added in the same
-    order), so they are next to each other among the patches sorted by left sum (ties by
-    index): each is compared with the one before it there when both its sums are that
-    one's. Rest in a recording, repeated in every copy of it, makes one chain. Some equal
-    patches may be missed; none is named that is not equal.
-    """
-    same = np.full((ref.shape[0], n_starts), -1, np.int64)
-    for c in range(ref.shape[0]):
-        order, keys, others = by_sum[c, 0], sorted_sums[c, 0, 0], sorted_sums[c, 0, 1]
-        pick = np.flatnonzero((keys[1:] == keys[:-1]) & (others[1:] == others[:-1])) + 1
-        q, p = order[pick], order[pick - 1]
-        equal = np.ones(pick.size, np.bool_)
-        for j in range(window):
-            equal &= ref[c, q + j] == ref[c, p + j]
-        same[c, q[equal]] = p[equal]
-    return same
-
-
 def build(ref: np.ndarray, valid: np.ndarray, window: int, weights: np.ndarray, sums_kind: int) -> Index:
     """What the search knows of ``ref``; the part sums are of the weights of step kind ``sums_kind``.
 
@@ -272,7 +250,6 @@ def build(ref: np.ndarray, valid: np.ndarray, window: int, weights: np.ndarray, 
         by_sum,
         sorted_sums,
         SUM_SLACK * weights.sum() * np.abs(ref).max(axis=1),
-        same_patches(ref, window, by_sum, sorted_sums, n_starts),
     )
 
 

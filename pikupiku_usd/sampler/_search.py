@@ -41,8 +41,9 @@ The search, per choice
    whose left sum is exactly the window's, sorted by index, is read instead, up to the
    k-th best's index. Otherwise (wide bands: a window near rest whose sums many
    patches share), and for the steps at the ends, the block search below runs.
-   The band skips a patch equal to an earlier one that is a candidate (``Index.same``):
-   that one is as near, first by index, and in the band too.
+   The band skips a patch equal to the one before it there that is a candidate: that
+   one is as near and first by index (rest, repeated in every copy of a take, makes
+   long runs of equal patches that would otherwise each be computed to a tie).
 3. Coarse blocks of ``span_coarse`` consecutive starts: a lower bound for each,
    ``sum_j w_j * max(0, lo[j] - W_j, W_j - hi[j])`` from the index's block envelopes
    (sliding minima/maxima of the reference), computed for all blocks at once
@@ -308,17 +309,13 @@ def _exact_ties(ref, window, weights, env, rule, c0, c1, seed_q, k, best_d, best
 
 
 @njit(cache=True, nogil=True)
-def _has_equal(ref, same, q, rule, c0, c1):
-    # True if an earlier patch equal to q in every channel c0 .. c1-1 (Index.same) is a
-    # candidate: as near as q and first by index, it wins over q; and it is visited too
-    # (equal sums), or shut out by the same bound, or wins over q by the same test.
-    p = same[c0, q]
-    if p < 0:
-        return False
-    for c in range(c0 + 1, c1):
-        if same[c, q] != p:
-            return False
-    return not excluded(ref, p, rule, c0, c1)
+def _equal(ref, p, q, n, c0, c1):
+    # True if patches p and q are equal value for value in every channel c0 .. c1-1.
+    for c in range(c0, c1):
+        for j in range(n):
+            if ref[c, p + j] != ref[c, q + j]:
+                return False
+    return True
 
 
 @njit(cache=True, nogil=True)
@@ -385,8 +382,13 @@ def _sum_band(ref, window, weights, order, env, rule, c0, c1, seed_q, k, best_d,
                 bound += abs(env.sums[c, 0, q] - x[c - c0, 0]) + abs(env.sums[c, 1, q] - x[c - c0, 1])
         if bound > limit + slack or q == seed_q:
             continue
-        if k == 1 and _has_equal(ref, env.same, q, rule, c0, c1):
-            continue
+        # Equal patches have equal sums bit for bit (the same products added in the same
+        # order), so they are neighbours here (ties by index): one equal to the patch
+        # before it that is a candidate loses to it (as near, later), and is skipped.
+        if k == 1 and idx > first and keys[idx] == keys[idx - 1] and others[idx] == others[idx - 1]:
+            p = patches[idx - 1]
+            if _equal(ref, p, q, window.shape[1], c0, c1) and not excluded(ref, p, rule, c0, c1):
+                continue
         if _abandons(ref, q, window, weights, order, 0.0, limit, c0, c1) or excluded(ref, q, rule, c0, c1):
             continue
         count = _insert(best_d, best_i, count, k, _distance(ref, q, window, weights, c0, c1), q)
