@@ -31,7 +31,6 @@ typedef int64_t i64;
 #define MARGIN 1e-10
 #define TINY 1e-300
 #define BAND_SHARE 8
-#define JOINT_SHARE 2
 #define HEAD 4
 #define SUM_PROBES 16
 /* _index.py's SUM_SLACK. */
@@ -404,7 +403,7 @@ static i64 sum_band(const Refs *r, const double *window, i64 n, const double *we
             }
         }
     }
-    if ((last - first) * (n_channels > 1 ? JOINT_SHARE : BAND_SHARE) > n_patches) {
+    if ((last - first) * BAND_SHARE > n_patches) {
         *done = 0;
         return count;
     }

@@ -30,8 +30,7 @@ The search, per choice
    their left sum and, apart, by their right sum, the other part's sum beside each;
    for twins, the pair's sums too (each part added over both twins, for joint steps).
    Of these, the band within the limit (give or take the slack below) that holds
-   fewest patches is read in order when it holds at most ``1 / BAND_SHARE`` of them
-   (``1 / JOINT_SHARE`` in a joint step);
+   fewest patches is read in order when it holds at most ``1 / BAND_SHARE`` of them;
    the patches whose sums bound passes are visited with early abandoning, and the
    search ends there. This is what keeps the cost of a step from growing as fast as
    the reference: a window that is a piece of real motion has few patches with both
@@ -151,9 +150,6 @@ _MARGIN = 1e-10
 _TINY = 1e-300
 #: Visit a band of part sums (and lively mode's band) when it holds at most 1 / BAND_SHARE of the patches.
 BAND_SHARE = 8
-#: ... of a joint step of twins: 1 / JOINT_SHARE (the block search costs twice as much there; tuned on
-#: bench_sampler's library growth).
-JOINT_SHARE = 2
 #: Terms (heaviest weights) summed for whole fine blocks of patches at once.
 HEAD = 4
 #: Patches each side of the window's left sum tried as the seed of a step that has none.
@@ -324,7 +320,7 @@ def _sum_band(ref, window, weights, order, env, rule, c0, c1, seed_q, k, best_d,
     # least |sum_left - x_left| + |sum_right - x_right| (each channel searched, its
     # window's sums x), so within the limit, give or take the slack, each of its sums
     # lies within limit + slack of the window's, in every channel. When that band of the
-    # (channel, part) where it is narrowest holds at most 1 / BAND_SHARE of the patches (JOINT_SHARE),
+    # (channel, part) where it is narrowest holds at most 1 / BAND_SHARE of the patches,
     # the patches in it are visited (their sums first, read in order, then early
     # abandoning) and the search is done; else nothing is, and (count, False) is returned.
     # A joint step of twins (two channels) has a third row: the pair's sums, each part's
@@ -364,7 +360,7 @@ def _sum_band(ref, window, weights, order, env, rule, c0, c1, seed_q, k, best_d,
             hi = np.searchsorted(env.sorted_sums[c, side, 0], x[row, side] + radius, side="right")
             if hi - lo < last - first:
                 first, last, by, part = lo, hi, c, side
-    if (last - first) * (JOINT_SHARE if n_channels > 1 else BAND_SHARE) > n_patches:
+    if (last - first) * BAND_SHARE > n_patches:
         return count, False
     keys = env.sorted_sums[by, part, 0]
     others = env.sorted_sums[by, part, 1]
