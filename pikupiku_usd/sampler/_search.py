@@ -20,6 +20,8 @@ The search, per choice
    out, the first candidate of the next few patches, else ``q``, else none) is
    evaluated first. Its left part is the synthesized past itself, so it is nearly
    always the winner, and it gives a tight k-th best distance (the *limit*) at once.
+   An inner step with none (and k = 1) takes instead the candidate of least sums bound
+   (step 2) among the ``2 * SUM_PROBES`` patches whose left sums are nearest the window's.
 2. Part sums band (inner steps: lively's kind 0, the paper's scan; once k patches are
    known): by the triangle inequality a patch's distance is at least
    ``|sum_left - x_left| + |sum_right - x_right|``, the weighted sums of its left part
@@ -38,6 +40,9 @@ The search, per choice
    whose left sum is exactly the window's, sorted by index, is read instead, up to the
    k-th best's index. Otherwise (wide bands: a window near rest whose sums many
    patches share), and for the steps at the ends, the block search below runs.
+   The band skips a patch equal to the one before it there that is a candidate: that
+   one is as near and first by index (rest, repeated in every copy of a take, makes
+   long runs of equal patches that would otherwise each be computed to a tie).
 3. Coarse blocks of ``span_coarse`` consecutive starts: a lower bound for each,
    ``sum_j w_j * max(0, lo[j] - W_j, W_j - hi[j])`` from the index's block envelopes
    (sliding minima/maxima of the reference), computed for all blocks at once
@@ -147,6 +152,8 @@ _TINY = 1e-300
 BAND_SHARE = 8
 #: Terms (heaviest weights) summed for whole fine blocks of patches at once.
 HEAD = 4
+#: Patches each side of the window's left sum tried as the seed of a step that has none.
+SUM_PROBES = 16
 
 
 @njit(cache=True, nogil=True)
@@ -298,6 +305,16 @@ def _exact_ties(ref, window, weights, env, rule, c0, c1, seed_q, k, best_d, best
 
 
 @njit(cache=True, nogil=True)
+def _equal(ref, p, q, n, c0, c1):
+    # True if patches p and q are equal value for value in every channel c0 .. c1-1.
+    for c in range(c0, c1):
+        for j in range(n):
+            if ref[c, p + j] != ref[c, q + j]:
+                return False
+    return True
+
+
+@njit(cache=True, nogil=True)
 def _sum_band(ref, window, weights, order, env, rule, c0, c1, seed_q, k, best_d, best_i, count, limit):
     # The part sums' band (step 2): by the triangle inequality a patch's distance is at
     # least |sum_left - x_left| + |sum_right - x_right| (each channel searched, its
@@ -361,6 +378,13 @@ def _sum_band(ref, window, weights, order, env, rule, c0, c1, seed_q, k, best_d,
                 bound += abs(env.sums[c, 0, q] - x[c - c0, 0]) + abs(env.sums[c, 1, q] - x[c - c0, 1])
         if bound > limit + slack or q == seed_q:
             continue
+        # Equal patches have equal sums bit for bit (the same products added in the same
+        # order), so they are neighbours here (ties by index): one equal to the patch
+        # before it that is a candidate loses to it (as near, later), and is skipped.
+        if k == 1 and idx > first and keys[idx] == keys[idx - 1] and others[idx] == others[idx - 1]:
+            p = patches[idx - 1]
+            if _equal(ref, p, q, window.shape[1], c0, c1) and not excluded(ref, p, rule, c0, c1):
+                continue
         if _abandons(ref, q, window, weights, order, 0.0, limit, c0, c1) or excluded(ref, q, rule, c0, c1):
             continue
         count = _insert(best_d, best_i, count, k, _distance(ref, q, window, weights, c0, c1), q)
@@ -381,6 +405,32 @@ def _seeded(ref, window, terms, kind, c0, c1, seed_q, k, best_d, best_i):
 
 
 @njit(cache=True, nogil=True)
+def _probe(ref, window, weights, env, rule, c0, c1):
+    # Of the 2 * SUM_PROBES patches whose left sums (channel c0's) are nearest the
+    # window's, the candidate of the least sums bound (the first of equal ones); -1: none.
+    half = (window.shape[1] - 1) // 2
+    a = 0.0
+    b = 0.0
+    for j in range(window.shape[1]):
+        if j < half:
+            a += weights[j] * window[c0, j]
+        else:
+            b += weights[j] * window[c0, j]
+    keys = env.sorted_sums[c0, 0, 0]
+    others = env.sorted_sums[c0, 0, 1]
+    patches = env.by_sum[c0, 0]
+    mid = np.searchsorted(keys, a, side="left")
+    found = -1
+    least = np.inf
+    for idx in range(max(0, mid - SUM_PROBES), min(keys.size, mid + SUM_PROBES)):
+        bound = abs(keys[idx] - a) + abs(others[idx] - b)
+        if bound < least and not excluded(ref, patches[idx], rule, c0, c1):
+            least = bound
+            found = patches[idx]
+    return found
+
+
+@njit(cache=True, nogil=True)
 def seeded_band(ref, valid, window, terms, kind, env, rule, c0, c1, seed_q, k, best_d, best_i):
     """The search's steps 1 and 2: the seed, then the part sums band when it is narrow; returns ``(count, done)``.
 
@@ -393,10 +443,19 @@ def seeded_band(ref, valid, window, terms, kind, env, rule, c0, c1, seed_q, k, b
     weights, order, count = _seeded(ref, window, terms, kind, c0, c1, seed_q, k, best_d, best_i)
     # No non-zero weight (a left part whose falloff underflows, sigma < ~0.026, with
     # alpha = 1 or in the finish): every distance is 0, no band to search.
-    if count < k or order.size == 0:
+    if order.size == 0 or kind != env.sums_kind:
         return count, False
-    if kind != env.sums_kind:
-        return count, False
+    if count < k:
+        # No seed (lively mode: the guard or the band left out the previous patch's
+        # successors), k = 1: a candidate near the window by the part sums instead. Any
+        # candidate may be the first entered; should the block search follow, it enters
+        # this one again, which leaves the one best as it is.
+        if k > 1:
+            return count, False
+        seed_q = _probe(ref, window, weights, env, rule, c0, c1)
+        if seed_q < 0:
+            return count, False
+        count = _insert(best_d, best_i, count, k, _distance(ref, seed_q, window, weights, c0, c1), seed_q)
     limit = best_d[k - 1] * (1.0 + _MARGIN) + _TINY
     return _sum_band(ref, window, weights, order, env, rule, c0, c1, seed_q, k, best_d, best_i, count, limit)
 
