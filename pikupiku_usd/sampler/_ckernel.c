@@ -350,6 +350,26 @@ static inline int equal(const Refs *r, i64 p, i64 q, i64 n, i64 c0, i64 c1) {
     return 1;
 }
 
+/* _window_sums: channel c's weighted sums of the window's left part and right part, in frame order,
+ * and its largest absolute value */
+static inline void window_sums(const double *window, i64 n, const double *weights, i64 c, double *left, double *right,
+                               double *top) {
+    const i64 half = (n - 1) / 2;
+    double a = 0.0, bb = 0.0, m = 0.0;
+    for (i64 j = 0; j < n; j++) {
+        const double v = window[c * n + j];
+        if (j < half)
+            a += weights[j] * v;
+        else
+            bb += weights[j] * v;
+        const double f = fabs(v);
+        m = f > m ? f : m; /* max(m, f): m unless f is larger */
+    }
+    *left = a;
+    *right = bb;
+    *top = m;
+}
+
 /* _sum_band: returns the count; *done as its second result */
 static i64 sum_band(const Refs *r, const double *window, i64 n, const double *weights, const i64 *order, i64 n_order,
                     const Index *env, const Rule *rule, i64 c0, i64 c1, i64 seed_q, const Best *b, i64 count, double limit,
@@ -358,24 +378,13 @@ static i64 sum_band(const Refs *r, const double *window, i64 n, const double *we
     const int pair = n_channels == 2 && env->n_rows == 3;
     double x[3][2];
     double slack = TINY;
-    const i64 half = (n - 1) / 2;
     const i64 k = b->k;
     double total = 0.0;
     for (i64 j = 0; j < n; j++)
         total += weights[j];
     for (i64 c = c0; c < c1; c++) {
-        double a = 0.0, bb = 0.0, top = 0.0;
-        for (i64 j = 0; j < n; j++) {
-            const double v = window[c * n + j];
-            if (j < half)
-                a += weights[j] * v;
-            else
-                bb += weights[j] * v;
-            const double m = fabs(v);
-            top = m > top ? m : top; /* max(top, m): top unless m is larger */
-        }
-        x[c - c0][0] = a;
-        x[c - c0][1] = bb;
+        double top;
+        window_sums(window, n, weights, c, &x[c - c0][0], &x[c - c0][1], &top);
         slack += env->sum_slack[c] + SUM_SLACK * total * top;
     }
     const i64 n_patches = env->n_patches;
@@ -449,14 +458,8 @@ static i64 seeded(const Refs *r, const double *window, const Terms *terms, i64 k
 /* _probe */
 static i64 probe(const Refs *r, const double *window, i64 n, const double *weights, const Index *env, const Rule *rule,
                  i64 c0, i64 c1) {
-    const i64 half = (n - 1) / 2;
-    double a = 0.0, bb = 0.0;
-    for (i64 j = 0; j < n; j++) {
-        if (j < half)
-            a += weights[j] * window[c0 * n + j];
-        else
-            bb += weights[j] * window[c0 * n + j];
-    }
+    double a, bb, top;
+    window_sums(window, n, weights, c0, &a, &bb, &top);
     const double *keys = SORTED(env, c0, 0, 0);
     const double *others = SORTED(env, c0, 0, 1);
     const i64 *patches = BY_SUM(env, c0, 0);
@@ -1236,84 +1239,51 @@ static int parse_lively(Held *held, PyObject *o_ref, PyObject *o_valid, PyObject
     return 1;
 }
 
-/* lively(ref, valid, blocked, terms, env, centres, guards, band, k, rng, draw, scratch, out); guards[t]: step t's tenure */
-static PyObject *py_lively(PyObject *self, PyObject *args) {
-    PyObject *o_ref, *o_valid, *o_blocked, *o_terms, *o_env, *o_centres, *o_guards, *o_rng, *o_scratch, *o_out;
+/* lively(ref, valid, blocked, terms, env, centres, guards, band, k, rng, draw, scratch, out) and
+ * twins(ref, valid, blocked, joint, terms, env, centres, guards, band, k, rng_a, rng_b, draw, scratch, out):
+ * guards[t] is step t's tenure (one for both twins); a joint step of twins draws from rng_a only. */
+static PyObject *run_lively(PyObject *args, int twins) {
+    PyObject *o_ref, *o_valid, *o_blocked, *o_joint = NULL, *o_terms, *o_env, *o_centres, *o_guards, *o_rng_a,
+        *o_rng_b = NULL, *o_scratch, *o_out;
     long long k;
     double band;
     int draw;
     Held held = {{0}, 0};
     Lively lv;
     i64 rows;
-    npy_intp d_guards[1];
+    npy_intp d_joint[1] = {0}, d_guards[1];
+    const npy_bool *joint = NULL;
     const i64 *guards;
-    bitgen_t *rng;
-    if (!PyArg_ParseTuple(args, "OOOOOOOdLOpOO", &o_ref, &o_valid, &o_blocked, &o_terms, &o_env, &o_centres, &o_guards,
-                          &band, &k, &o_rng, &draw, &o_scratch, &o_out))
+    bitgen_t *rng_a, *rng_b = NULL;
+    const int parsed =
+        twins ? PyArg_ParseTuple(args, "OOOOOOOOdLOOpOO", &o_ref, &o_valid, &o_blocked, &o_joint, &o_terms, &o_env,
+                                 &o_centres, &o_guards, &band, &k, &o_rng_a, &o_rng_b, &draw, &o_scratch, &o_out)
+              : PyArg_ParseTuple(args, "OOOOOOOdLOpOO", &o_ref, &o_valid, &o_blocked, &o_terms, &o_env, &o_centres,
+                                 &o_guards, &band, &k, &o_rng_a, &draw, &o_scratch, &o_out);
+    if (!parsed)
         return NULL;
-    if (!(rng = bit_generator(&held, o_rng)))
+    if (!(rng_a = bit_generator(&held, o_rng_a)) || (twins && !(rng_b = bit_generator(&held, o_rng_b))))
         goto fail;
+    if (twins)
+        GET(joint, array(&held, o_joint, NPY_BOOL, 1, d_joint, 0, "joint"));
     GET(guards, array(&held, o_guards, NPY_INT64, 1, d_guards, 0, "guards"));
     if (!parse_lively(&held, o_ref, o_valid, o_blocked, o_terms, o_env, o_centres, band, k, draw, o_scratch, o_out, &lv,
                       &rows))
         goto fail;
-    if (d_guards[0] < lv.length) {
+    if (d_guards[0] < lv.length || (twins && (rows != 2 || d_joint[0] < lv.length))) {
         free(lv.inside);
         free_best(&lv.b);
-        PyErr_SetString(PyExc_ValueError, "_ckernel.lively: a guard tenure a step");
-        goto fail;
-    }
-    Py_BEGIN_ALLOW_THREADS;
-    for (i64 t = 0; t < lv.length; t++)
-        step(&lv, guards[t], rng, t, 0, 1);
-    Py_END_ALLOW_THREADS;
-    free(lv.inside);
-    free_best(&lv.b);
-    release(&held);
-    Py_RETURN_NONE;
-fail:
-    release(&held);
-    return NULL;
-}
-
-/* twins(ref, valid, blocked, joint, terms, env, centres, guards, band, k, rng_a, rng_b, draw, scratch, out);
- * guards[t]: step t's tenure, one for both twins */
-static PyObject *py_twins(PyObject *self, PyObject *args) {
-    PyObject *o_ref, *o_valid, *o_blocked, *o_joint, *o_terms, *o_env, *o_centres, *o_guards, *o_rng_a, *o_rng_b,
-        *o_scratch, *o_out;
-    long long k;
-    double band;
-    int draw;
-    Held held = {{0}, 0};
-    Lively lv;
-    i64 rows;
-    npy_intp d_joint[1], d_guards[1];
-    const npy_bool *joint;
-    const i64 *guards;
-    bitgen_t *rng_a, *rng_b;
-    if (!PyArg_ParseTuple(args, "OOOOOOOOdLOOpOO", &o_ref, &o_valid, &o_blocked, &o_joint, &o_terms, &o_env, &o_centres,
-                          &o_guards, &band, &k, &o_rng_a, &o_rng_b, &draw, &o_scratch, &o_out))
-        return NULL;
-    if (!(rng_a = bit_generator(&held, o_rng_a)) || !(rng_b = bit_generator(&held, o_rng_b)))
-        goto fail;
-    GET(joint, array(&held, o_joint, NPY_BOOL, 1, d_joint, 0, "joint"));
-    GET(guards, array(&held, o_guards, NPY_INT64, 1, d_guards, 0, "guards"));
-    if (!parse_lively(&held, o_ref, o_valid, o_blocked, o_terms, o_env, o_centres, band, k, draw, o_scratch, o_out, &lv,
-                      &rows))
-        goto fail;
-    if (rows != 2 || d_joint[0] < lv.length || d_guards[0] < lv.length) {
-        free(lv.inside);
-        free_best(&lv.b);
-        PyErr_SetString(PyExc_ValueError, "_ckernel.twins: two rows, a joint flag and a guard tenure a step");
+        PyErr_SetString(PyExc_ValueError, twins ? "_ckernel.twins: two rows, a joint flag and a guard tenure a step"
+                                                : "_ckernel.lively: a guard tenure a step");
         goto fail;
     }
     Py_BEGIN_ALLOW_THREADS;
     for (i64 t = 0; t < lv.length; t++) {
-        if (joint[t]) {
-            step(&lv, guards[t], rng_a, t, 0, 2);
-        } else {
+        if (twins && !joint[t]) {
             step(&lv, guards[t], rng_a, t, 0, 1);
             step(&lv, guards[t], rng_b, t, 1, 2);
+        } else {
+            step(&lv, guards[t], rng_a, t, 0, twins ? 2 : 1);
         }
     }
     Py_END_ALLOW_THREADS;
@@ -1324,6 +1294,14 @@ static PyObject *py_twins(PyObject *self, PyObject *args) {
 fail:
     release(&held);
     return NULL;
+}
+
+static PyObject *py_lively(PyObject *self, PyObject *args) {
+    return run_lively(args, 0);
+}
+
+static PyObject *py_twins(PyObject *self, PyObject *args) {
+    return run_lively(args, 1);
 }
 
 /* part_sums(ref, n_starts, weights, half) -> sums */

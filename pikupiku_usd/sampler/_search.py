@@ -315,6 +315,23 @@ def _equal(ref, p, q, n, c0, c1):
 
 
 @njit(cache=True, nogil=True)
+def _window_sums(window, weights, c):
+    # Channel c's weighted sums of the window's left part (before the middle) and right part, in
+    # frame order, and its largest absolute value.
+    half = (window.shape[1] - 1) // 2
+    a = 0.0
+    b = 0.0
+    top = 0.0
+    for j in range(window.shape[1]):
+        if j < half:
+            a += weights[j] * window[c, j]
+        else:
+            b += weights[j] * window[c, j]
+        top = max(top, abs(window[c, j]))
+    return a, b, top
+
+
+@njit(cache=True, nogil=True)
 def _sum_band(ref, window, weights, order, env, rule, c0, c1, seed_q, k, best_d, best_i, count, limit):
     # The part sums' band (step 2): by the triangle inequality a patch's distance is at
     # least |sum_left - x_left| + |sum_right - x_right| (each channel searched, its
@@ -330,20 +347,11 @@ def _sum_band(ref, window, weights, order, env, rule, c0, c1, seed_q, k, best_d,
     pair = n_channels == 2 and env.sums.shape[0] == 3
     x = np.empty((n_channels + 1, 2))
     slack = _TINY
-    half = (window.shape[1] - 1) // 2
     total = 0.0
     for j in range(window.shape[1]):
         total += weights[j]
     for c in range(c0, c1):
-        a = 0.0
-        b = 0.0
-        top = 0.0
-        for j in range(window.shape[1]):
-            if j < half:
-                a += weights[j] * window[c, j]
-            else:
-                b += weights[j] * window[c, j]
-            top = max(top, abs(window[c, j]))
+        a, b, top = _window_sums(window, weights, c)
         x[c - c0, 0], x[c - c0, 1] = a, b
         slack += env.sum_slack[c] + SUM_SLACK * total * top
     n_patches = env.by_sum.shape[2]
@@ -408,14 +416,7 @@ def _seeded(ref, window, terms, kind, c0, c1, seed_q, k, best_d, best_i):
 def _probe(ref, window, weights, env, rule, c0, c1):
     # Of the 2 * SUM_PROBES patches whose left sums (channel c0's) are nearest the
     # window's, the candidate of the least sums bound (the first of equal ones); -1: none.
-    half = (window.shape[1] - 1) // 2
-    a = 0.0
-    b = 0.0
-    for j in range(window.shape[1]):
-        if j < half:
-            a += weights[j] * window[c0, j]
-        else:
-            b += weights[j] * window[c0, j]
+    a, b, _ = _window_sums(window, weights, c0)
     keys = env.sorted_sums[c0, 0, 0]
     others = env.sorted_sums[c0, 0, 1]
     patches = env.by_sum[c0, 0]
