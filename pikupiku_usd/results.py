@@ -18,6 +18,8 @@ from .quality import ChannelQuality, QualitySummary, TwinQuality, TwinsSummary
 #: Why docs/algorithm.md rule 6 left a channel exactly as blocked: its references do not move it,
 #: they would have to be scaled too far, or the detail strayed from the blocking.
 STILL, SCALE, TRACE = "still", "scale", "trace"
+#: What a shot of a batch came to (:class:`pikupiku_usd.pipeline.ShotResult`, the review page's rows).
+DONE, FAILED, SKIPPED = "done", "failed", "skipped"
 #: How the closing summary says each, and what to do about it.
 LEFT_AS_BLOCKED = {
     STILL: ("the references do not move", "add a take that moves them"),

@@ -311,8 +311,8 @@ def detail_batch(
     order = {t.shot.input: i for i, t in enumerate(tasks)}
     ordered = tuple(sorted(results, key=lambda r: order.get(r.input, 0)))
     if review is not None and review.folder is not None:
-        from ..review import write_batch_review
+        from ..review import write_review
 
-        write_batch_review(review.folder, ordered, previews=review.previews)
+        write_review(review.folder, [r.review_row() for r in ordered], previews=review.previews)
     return BatchSummary(ordered, time.perf_counter() - started)
 

@@ -21,13 +21,10 @@ from .. import __version__, formats
 from .._write_faults import write_error
 from ..errors import PikupikuError, PikupikuWarning
 from ..mapping import FacsMap
+from ..results import DONE, FAILED, SKIPPED
 from .run_options import Extras, Review, RunOptions
 from .shot import detail_file
 from .shots import Shot
-
-#: what a shot came to
-DONE, FAILED, SKIPPED = "done", "failed", "skipped"
-
 
 
 @dataclass(frozen=True)
@@ -48,6 +45,20 @@ class ShotResult:
         """The failure as one line naming the shot (``SHOT: message``)."""
         text = self.error or ""
         return text if text.startswith(f"{self.input}:") else f"{self.input}: {text}"
+
+    def review_row(self):
+        """The shot's row of the review page: the one its worker made, or its status and error line."""
+        from ..errors import one_line
+        from ..review import ShotReview
+
+        if self.review is not None:
+            return self.review
+        return ShotReview(
+            input=str(self.input),
+            output=str(self.output),
+            status=self.status,
+            error=one_line(self.error_line()) if self.status == FAILED else None,
+        )
 
 
 # ---------------------------------------------------------------------------

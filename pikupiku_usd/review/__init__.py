@@ -25,14 +25,13 @@ from .._signals import deferred
 from .._write_faults import write_error
 from ._figures import TARGETS, outside, shot_figures
 from ._page import image_names, page
-from .entry import ShotReview, result_review, shot_review
+from .entry import ShotReview, shot_review
 
 __all__ = [
     "TARGETS",
     "ShotReview",
     "check_review_folder",
     "outside",
-    "result_review",
     "review_folder",
     "shot_figures",
     "shot_review",
@@ -114,8 +113,3 @@ def write_review(folder: str | os.PathLike, entries: Sequence[ShotReview], *, pr
                     Path(tmp).write_text(data, encoding="utf-8")
             written.append(target)
     return written
-
-
-def write_batch_review(folder: str | os.PathLike, results: Sequence, *, previews: bool = False) -> list[Path]:
-    """:func:`write_review` for a batch's :class:`~pikupiku_usd.pipeline.ShotResult` s, in their order."""
-    return write_review(folder, [result_review(r) for r in results], previews=previews)

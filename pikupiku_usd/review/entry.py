@@ -8,13 +8,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Mapping, Sequence
 
-from ..errors import InputError, one_line
+from ..errors import InputError
 from ..model import BlendshapeAnimation, short_name
-from ..pipeline.task import DONE, FAILED, SKIPPED, ShotResult
-from ..results import BUILT_IN, LEFT_AS_BLOCKED, RunSummary
+from ..results import BUILT_IN, DONE, FAILED, LEFT_AS_BLOCKED, SKIPPED, RunSummary
 from ._figures import shot_figures
 
-__all__ = ["DONE", "FAILED", "SKIPPED", "ShotReview", "shot_review", "result_review"]
+__all__ = ["DONE", "FAILED", "SKIPPED", "ShotReview", "shot_review"]
 
 #: the plot's panels (the most changed channels) and the thumbnail's
 PLOT_PANELS, THUMB_PANELS = 12, 3
@@ -98,16 +97,4 @@ def shot_review(
         plot=plot,
         thumbnail=thumbnail,
         previews=_previews(summary, animations, allow_external_uris) if previews and animations else (),
-    )
-
-
-def result_review(result: ShotResult) -> ShotReview:
-    """The row of a batch's shot: the one its worker made, or its status and error line."""
-    if result.review is not None:
-        return result.review
-    return ShotReview(
-        input=str(result.input),
-        output=str(result.output),
-        status=result.status,
-        error=one_line(result.error_line()) if result.status == FAILED else None,
     )
