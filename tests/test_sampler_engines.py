@@ -21,7 +21,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from pikupiku_usd.errors import SamplerError
-from pikupiku_usd.sampler import _engine, _index
+from pikupiku_usd.sampler import _choice, _engine, _index
 from pikupiku_usd.sampler import detail, detail_brute_force, detail_twins, detail_twins_brute_force
 
 from test_sampler import _openface_curves, _structured, curves, modes, run_engines
@@ -247,7 +247,7 @@ def test_the_c_engine_is_used_when_built(ckernel, monkeypatch):
 
 
 def test_numba_is_the_fallback_without_the_extension(monkeypatch):
-    monkeypatch.setattr(_engine, "_extension", [None])  # as if the build found no compiler
+    monkeypatch.setattr(_choice, "_extension", [None])  # as if the build found no compiler
     for asked in (None, "c"):
         if asked is None:
             monkeypatch.delenv(_engine.ENGINE_VARIABLE, raising=False)

@@ -1,4 +1,4 @@
-"""The compiled engine a run uses, loaded on first use, and what numba's cache holds of it (private).
+"""The compiled engine's runs, loaded on first use, and what numba's cache holds of it (private).
 
 Two engines run the same kernels, with the same results bit for bit and the same draws:
 
@@ -14,62 +14,26 @@ numba's; ``c``, or unset, takes the extension when it is there, else numba's.
 
 from __future__ import annotations
 
-import importlib
 import os
 from types import SimpleNamespace
 
 import numpy as np
 
-from pikupiku_usd.errors import SamplerError
 from pikupiku_usd.options import SamplerOptions
+from pikupiku_usd.sampler._choice import ENGINE_VARIABLE, ENGINES, KERNELS, _c_extension, engine
 from pikupiku_usd.sampler._plan import Plan, TwinPlan, plan, plan_twins
 
-#: The environment variable that chooses the engine.
-ENGINE_VARIABLE = "PIKUPIKU_SAMPLER_ENGINE"
-ENGINES = ("c", "numba")
-#: The names every engine gives its kernels (the C extension's functions, numba's dispatchers).
-KERNELS = ("paper", "lively", "twins", "part_sums", "block_envelopes", "coarser_envelopes", "keys", "unpack")
-
-_extension: list = []  # [module or None], once imported or found missing
-
-
-def _c_extension():
-    """The compiled extension, or None where it was not built."""
-    if not _extension:
-        try:
-            _extension.append(importlib.import_module("pikupiku_usd.sampler._ckernel"))
-        except ImportError:
-            _extension.append(None)
-    return _extension[0]
-
-
-def engine() -> str:
-    """The engine a run uses: ``"c"`` (the extension) or ``"numba"`` (see the module docstring)."""
-    asked = os.environ.get(ENGINE_VARIABLE, "").strip().lower()
-    if asked not in ("", *ENGINES):
-        raise SamplerError(f"{ENGINE_VARIABLE}={asked!r}: set it to 'c' or 'numba', or leave it unset")
-    if asked == "numba":
-        return "numba"
-    return "c" if _c_extension() is not None else "numba"
+__all__ = ["ENGINE_VARIABLE", "ENGINES", "KERNELS", "engine", "kernels", "run", "run_twins", "compile_kernels",
+           "kernels_cached"]
 
 
 def kernels():
     """The kernels of the engine a run uses, by the names in ``KERNELS``."""
     if engine() == "c":
         return _c_extension()
-    from pikupiku_usd.sampler import _index, _jit, _kernel
+    from pikupiku_usd.sampler import _index, _kernel
 
-    _jit.materialise()  # numba imported (~0.3 s) only now: the C engine never needs it
-    return SimpleNamespace(
-        paper=_kernel.paper,
-        lively=_kernel.lively,
-        twins=_kernel.twins,
-        part_sums=_index.part_sums,
-        block_envelopes=_index.block_envelopes,
-        coarser_envelopes=_index.coarser_envelopes,
-        keys=_index._keys,
-        unpack=_index._unpack,
-    )
+    return SimpleNamespace(**vars(_kernel.kernels()), **vars(_index.kernels()))
 
 
 def run(plan: Plan) -> np.ndarray:

@@ -9,11 +9,12 @@ of its left and right part), sorted by each, for the search of
 
 from __future__ import annotations
 
+from types import SimpleNamespace
 from typing import NamedTuple
 
 import numpy as np
 
-from pikupiku_usd.sampler._engine import kernels
+from pikupiku_usd.sampler._choice import chosen
 from pikupiku_usd.sampler._jit import njit
 
 # Block sizes of the levels of lower bounds in the compiled search. Any
@@ -254,5 +255,11 @@ def build(ref: np.ndarray, valid: np.ndarray, window: int, weights: np.ndarray, 
 
 
 #: The index's compiled functions that are called from Python (what numba's cache must hold; the C
-#: engine's are these names, :data:`pikupiku_usd.sampler._engine.KERNELS`).
+#: engine's are these names, :data:`pikupiku_usd.sampler._choice.KERNELS`).
 ENTRY_KERNELS = (part_sums, block_envelopes, coarser_envelopes, _keys, _unpack)
+
+
+def kernels():
+    """This module's kernels in the engine a run uses (:func:`pikupiku_usd.sampler._choice.chosen`)."""
+    return chosen(lambda: SimpleNamespace(part_sums=part_sums, block_envelopes=block_envelopes, coarser_envelopes=coarser_envelopes,
+        keys=_keys, unpack=_unpack))

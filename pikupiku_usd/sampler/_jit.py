@@ -4,7 +4,7 @@ With the C engine (``_ckernel.c``) a run never calls numba's kernels, so importi
 (about 0.3 s a process) would be start-up time for nothing. The kernel modules
 (``_kernel.py``, ``_search.py``, ``_index.py``) decorate their kernels with :func:`njit`
 from here: each is a :class:`Kernel` until :func:`materialise`, which the first call of
-any of them (or :func:`pikupiku_usd.sampler._engine.kernels` for numba's engine) runs:
+any of them (or :func:`pikupiku_usd.sampler._choice.chosen` for numba's engine) runs:
 it imports numba, makes every kernel's dispatcher (``numba.njit(**options)``, the same as
 decorating it directly) and puts the dispatchers in place of the :class:`Kernel` objects
 in the kernel modules, so that numba, compiling one kernel, finds the others it calls

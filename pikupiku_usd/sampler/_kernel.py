@@ -16,17 +16,18 @@ each have a generator; a joint step draws from A's only.
 The same kernels, and those of :mod:`pikupiku_usd.sampler._search` and
 :mod:`pikupiku_usd.sampler._index`, are compiled ahead of time in ``_ckernel.c`` (the C
 engine, built by ``pip install``); :func:`run` and :func:`run_twins` call the engine's
-(:func:`pikupiku_usd.sampler._engine.kernels`), so a change to a kernel here is made there too,
+(:func:`kernels`), so a change to a kernel here is made there too,
 function for function, and ``tests/test_sampler_engines.py`` holds both to the brute force.
 """
 
 from __future__ import annotations
 
+from types import SimpleNamespace
 from typing import NamedTuple
 
 import numpy as np
 
-from pikupiku_usd.sampler._engine import kernels
+from pikupiku_usd.sampler._choice import chosen
 from pikupiku_usd.sampler._plan import Plan, TwinPlan, joint_steps, lively_step_weights
 from pikupiku_usd.sampler._index import ENTRY_KERNELS as INDEX_KERNELS, Index, build, by_value
 from pikupiku_usd.sampler._jit import njit
@@ -289,8 +290,13 @@ def twins(ref, valid, blocked, joint, terms, env, centres, guards, band, k, rng_
 
 
 #: The compiled functions a run calls from Python (what numba's cache must hold; the C engine,
-#: ``_ckernel.c``, has them by the names in :data:`pikupiku_usd.sampler._engine.KERNELS`).
+#: ``_ckernel.c``, has them by the names in :data:`pikupiku_usd.sampler._choice.KERNELS`).
 ENTRY_KERNELS = (paper, lively, twins, *INDEX_KERNELS)
+
+
+def kernels():
+    """This module's kernels in the engine a run uses (:func:`pikupiku_usd.sampler._choice.chosen`)."""
+    return chosen(lambda: SimpleNamespace(paper=paper, lively=lively, twins=twins))
 
 
 # ---------------------------------------------------------------------------

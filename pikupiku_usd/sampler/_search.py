@@ -478,7 +478,6 @@ def search(ref, valid, window, terms, kind, env, rule, c0, c1, seed_q, k, best_d
     n_terms = terms.count[kind]
     weights = terms.weights[kind]
     rows = terms.rows[kind, :n_terms]
-    order = terms.order[kind, :n_terms]
     head = terms.head[kind, : min(n_terms, HEAD)]
     tail = terms.order[kind, min(n_terms, HEAD) : n_terms]
     lo_c, hi_c, lo_f, hi_f = env.lo_coarse, env.hi_coarse, env.lo_fine, env.hi_fine
