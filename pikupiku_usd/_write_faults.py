@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import errno
 import os
+from pathlib import Path
 from typing import Iterable
 
 from .errors import OutputError
@@ -68,6 +69,17 @@ def unwritable(folder: os.PathLike | str) -> str:
     except (OSError, AttributeError):  # no statvfs (Windows)
         read_only = False
     return reason(errno.EROFS if read_only else errno.EACCES)
+
+
+def check_out_folder(out_dir: Path, option: str = "--out-dir") -> None:
+    """Refuse an output folder (created if missing) that is a file or cannot be made or written."""
+    if out_dir.exists() and not out_dir.is_dir():
+        raise OutputError(f"{out_dir}: {option} is a file; give a folder (it is created if missing)")
+    existing = out_dir.absolute()
+    while not existing.exists():
+        existing = existing.parent
+    if not existing.is_dir() or not os.access(existing, os.W_OK | os.X_OK):
+        raise OutputError(f"{out_dir}: cannot write in {existing} ({unwritable(existing)}); choose a writable {option}")
 
 
 def errno_in(messages: Iterable[str]) -> int | None:

@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Sequence
 
 from .. import formats
-from .._write_faults import unwritable
+from .._write_faults import check_out_folder
 from ..errors import InputError, OutputError
 
 _GLOB_CHARACTERS = frozenset("*?[")
@@ -115,17 +115,6 @@ def collect_inputs(inputs: Sequence[str | os.PathLike], *, skip: str | os.PathLi
                 seen.add(key)
                 found.append((file, base))
     return found
-
-
-def check_out_folder(out_dir: Path, option: str = "--out-dir") -> None:
-    """Refuse an output folder (created if missing) that is a file or cannot be made or written."""
-    if out_dir.exists() and not out_dir.is_dir():
-        raise OutputError(f"{out_dir}: {option} is a file; give a folder (it is created if missing)")
-    existing = out_dir.absolute()
-    while not existing.exists():
-        existing = existing.parent
-    if not existing.is_dir() or not os.access(existing, os.W_OK | os.X_OK):
-        raise OutputError(f"{out_dir}: cannot write in {existing} ({unwritable(existing)}); choose a writable {option}")
 
 
 def plan_shots(inputs: Sequence[str | os.PathLike], out_dir: str | os.PathLike, *, suffix: str = "") -> list[Shot]:

@@ -22,7 +22,7 @@ from typing import Iterator, Sequence
 
 from .._atomic import atomic_output, output_transaction
 from .._signals import deferred
-from .._write_faults import write_error
+from .._write_faults import check_out_folder, write_error
 from ._figures import TARGETS, outside, shot_figures
 from ._page import image_names, page
 from .entry import ShotReview, shot_review
@@ -43,8 +43,6 @@ INDEX = "index.html"
 
 def check_review_folder(folder: str | os.PathLike) -> Path:
     """Refuse a review folder that is a file or cannot be made or written, before any work."""
-    from ..pipeline.shots import check_out_folder
-
     folder = Path(folder)
     check_out_folder(folder, "--review")
     return folder
